@@ -1,0 +1,197 @@
+"""RODAS4: a stiffly accurate, L-stable Rosenbrock method of order 4(3), compiled.
+
+Hairer & Wanner, *Solving ODEs II* (1996), Sec. IV.7, coefficient set of their code
+RODAS in the transformed form where each stage solves (I / (gamma h) - J) k_i = ...
+The Jacobian J (exact, analytic: :func:`shapeflow.dynamics.jacobian_blocks`) is
+block-tridiagonal, so each step costs one block LU, six block solves, six
+right-hand sides and one Jacobian. The embedded error estimate is the last
+stage k6; step sizes follow the standard controller with Gustafsson's
+predictive correction. Output between steps is cubic Hermite (order 3, exact
+at the step ends, using the right-hand sides that the method computes anyway).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .dynamics import jacobian_into, rhs_into
+from .linalg import bt_factor, bt_solve
+
+GAMMA = 0.25
+A21 = 1.544
+A31, A32 = 0.9466785280815826, 0.2557011698983284
+A41, A42, A43 = 3.314825187068521, 2.896124015972201, 0.9986419139977817
+A51, A52, A53, A54 = 1.221224509226641, 6.019134481288629, 12.53708332932087, -0.6878860361058950
+C21 = -5.6688
+C31, C32 = -2.430093356833875, -0.2063599157091915
+C41, C42, C43 = -0.1073529058151375, -9.594562251023355, -20.47028614809616
+C51, C52, C53, C54 = 7.496443313967647, -10.24680431464352, -33.99990352819905, 11.70890893206160
+C61, C62, C63, C64, C65 = 8.083246795921522, -7.981132988064893, -31.52159432874371, 16.31930543123136, -6.058818238834054
+
+SAFETY = 0.9
+FAC_MIN = 0.2  # h_new / h >= FAC_MIN
+FAC_MAX = 6.0  # h_new / h <= FAC_MAX
+
+# status codes of advance()
+OK, MAX_STEPS, STEP_COLLAPSE, NOT_FINITE = 0, 1, 2, 3
+STATUS_TEXT = {
+    OK: "ok",
+    MAX_STEPS: "the step budget (max_steps) was exhausted",
+    STEP_COLLAPSE: "the step size collapsed below h_min (error test kept failing)",
+    NOT_FINITE: "the solution became non-finite (NaN/inf) and step reduction did not cure it",
+}
+
+# stats slots
+S_STEPS, S_REJECT, S_RHS, S_JAC, S_LU, S_SOLVE = range(6)
+N_STATS = 6
+
+
+@njit(cache=True)
+def _error_norm(k6, y0, y1, rtol, atol):
+    s = 0.0
+    for i in range(y0.shape[0]):
+        sk = atol + rtol * max(abs(y0[i]), abs(y1[i]))
+        e = k6[i] / sk
+        s += e * e
+    return np.sqrt(s / y0.shape[0])
+
+
+@njit(cache=True)
+def advance(y, f0, t, h, t_stop, t_out, Y_out, i_out, coef, dm, dn, rtol, atol, h_max, h_min, max_steps, stats, ctrl):
+    """Integrate dy/dt = rhs(y) from t to t_stop, in place.
+
+    y, f0: state and rhs(y) at t, (n,), updated. t_out (m,): sorted output times; rows
+    Y_out[i_out:] are filled for every t_out in (t, t_stop]. ctrl (2,): controller memory
+    (last accepted h, its error), kept between calls; ctrl[0] <= 0 means none yet.
+    Returns (status, t, h, i_out).
+    """
+    n = y.shape[0]
+    nb = n // 6
+    V = np.empty((dm.shape[0], 6))
+    B = np.zeros((dm.shape[0], 2, 6, 6))
+    Jl = np.empty((nb, 6, 6))
+    Jd = np.empty((nb, 6, 6))
+    Ju = np.empty((nb, 6, 6))
+    Ad = np.empty((nb, 6, 6))
+    LU = np.empty((nb, 6, 6))
+    piv = np.empty((nb, 6), dtype=np.int64)
+    Uc = np.empty((nb, 6, 6))
+    fs = np.empty(n)
+    f1 = np.empty(n)
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    k5 = np.empty(n)
+    k6 = np.empty(n)
+    ys = np.empty(n)
+    m_out = t_out.shape[0]
+    status = OK
+    need_jac = True
+    while t < t_stop:
+        if stats[S_STEPS] + stats[S_REJECT] >= max_steps:
+            status = MAX_STEPS
+            break
+        if need_jac:
+            jacobian_into(y, coef, dm, dn, V, B, Jl, Jd, Ju)
+            Jl *= -1.0  # off-diagonal blocks of A = I / (gamma h) - J
+            Ju *= -1.0
+            stats[S_JAC] += 1
+            need_jac = False
+        h = min(h, h_max)
+        h_try = h
+        last = False
+        if t + 1.01 * h >= t_stop:
+            h = t_stop - t
+            last = True
+        fac = 1.0 / (GAMMA * h)
+        for i in range(nb):
+            for r in range(6):
+                for c in range(6):
+                    Ad[i, r, c] = -Jd[i, r, c]
+                Ad[i, r, r] += fac
+        stats[S_LU] += 1
+        ok = bt_factor(Jl, Ad, Ju, LU, piv, Uc)
+        err = np.inf
+        if ok:
+            # stage 1
+            k1[:] = f0
+            bt_solve(Jl, LU, piv, Uc, k1)
+            # stage 2
+            ys[:] = y + A21 * k1
+            rhs_into(ys, coef, dm, dn, V, fs)
+            k2[:] = fs + (C21 / h) * k1
+            bt_solve(Jl, LU, piv, Uc, k2)
+            # stage 3
+            ys[:] = y + A31 * k1 + A32 * k2
+            rhs_into(ys, coef, dm, dn, V, fs)
+            k3[:] = fs + (C31 * k1 + C32 * k2) / h
+            bt_solve(Jl, LU, piv, Uc, k3)
+            # stage 4
+            ys[:] = y + A41 * k1 + A42 * k2 + A43 * k3
+            rhs_into(ys, coef, dm, dn, V, fs)
+            k4[:] = fs + (C41 * k1 + C42 * k2 + C43 * k3) / h
+            bt_solve(Jl, LU, piv, Uc, k4)
+            # stage 5
+            ys[:] = y + A51 * k1 + A52 * k2 + A53 * k3 + A54 * k4
+            rhs_into(ys, coef, dm, dn, V, fs)
+            k5[:] = fs + (C51 * k1 + C52 * k2 + C53 * k3 + C54 * k4) / h
+            bt_solve(Jl, LU, piv, Uc, k5)
+            # stage 6 (embedded solution ys + k5, new solution ys + k5 + k6)
+            ys += k5
+            rhs_into(ys, coef, dm, dn, V, fs)
+            k6[:] = fs + (C61 * k1 + C62 * k2 + C63 * k3 + C64 * k4 + C65 * k5) / h
+            bt_solve(Jl, LU, piv, Uc, k6)
+            ys += k6
+            stats[S_RHS] += 5
+            stats[S_SOLVE] += 6
+            err = _error_norm(k6, y, ys, rtol, atol)
+        if not np.isfinite(err):
+            stats[S_REJECT] += 1
+            h *= 0.1
+            if h < h_min:
+                status = NOT_FINITE
+                break
+            continue
+        err = max(err, 1e-10)
+        fac_new = max(1.0 / FAC_MAX, min(1.0 / FAC_MIN, err**0.25 / SAFETY))
+        if err <= 1.0:
+            rhs_into(ys, coef, dm, dn, V, f1)
+            stats[S_RHS] += 1
+            if not np.all(np.isfinite(f1)):
+                stats[S_REJECT] += 1
+                h *= 0.1
+                if h < h_min:
+                    status = NOT_FINITE
+                    break
+                continue
+            t_new = t_stop if last else t + h
+            while i_out < m_out and t_out[i_out] <= t_new:
+                s = (t_out[i_out] - t) / h
+                h00 = (1.0 + 2.0 * s) * (1.0 - s) ** 2
+                h10 = s * (1.0 - s) ** 2
+                h01 = s * s * (3.0 - 2.0 * s)
+                h11 = s * s * (s - 1.0)
+                Y_out[i_out, :] = h00 * y + (h10 * h) * f0 + h01 * ys + (h11 * h) * f1
+                i_out += 1
+            if ctrl[0] > 0.0:
+                fac_gus = (ctrl[0] / h) * (err * err / ctrl[1]) ** 0.25 / SAFETY
+                fac_gus = max(1.0 / FAC_MAX, min(1.0 / FAC_MIN, fac_gus))
+                fac_new = max(fac_new, fac_gus)
+            ctrl[0] = h
+            ctrl[1] = max(1e-2, err)
+            y[:] = ys
+            f0[:] = f1
+            t = t_new
+            stats[S_STEPS] += 1
+            need_jac = True
+            # a step clipped to t_stop says little about the next: keep the planned one
+            h = h_try if last else h / fac_new
+        else:
+            stats[S_REJECT] += 1
+            h = h / fac_new
+            if h < h_min:
+                status = STEP_COLLAPSE
+                break
+    return status, t, h, i_out
