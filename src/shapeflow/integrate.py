@@ -1,8 +1,8 @@
 """Stiff time integration of the shape-space system: settings, output schedule, failures.
 
 :func:`integrate` advances the interior state y of :mod:`shapeflow.dynamics` with the
-compiled RODAS4 stepper (:mod:`shapeflow.rodas`) in chunks of output times, calling
-an optional ``progress(t)`` after each chunk. A failing solver raises
+compiled RODAS4 stepper (:mod:`shapeflow.rodas`) from one output time to the next,
+calling an optional ``progress(t)`` every ``chunk`` outputs. A failing solver raises
 :class:`SolverFailure`, which carries the trajectory computed so far.
 """
 
@@ -27,7 +27,7 @@ class SolverSettings:
     rtol, atol: local error tolerances (per component: atol + rtol |y|).
     h0: first step; h_max: largest step (default: no limit); h_min: step-collapse limit.
     max_steps: step budget (accepted + rejected) for the whole run.
-    chunk: outputs per compiled call (progress granularity).
+    chunk: outputs between progress reports.
     """
 
     rtol: float = 1e-6
@@ -135,21 +135,23 @@ def integrate(
     stats = np.zeros(rodas.N_STATS, dtype=np.int64)
     stats[rodas.S_RHS] = 1
     ctrl = np.zeros(2)
-    t, h, i_out = float(t_out[0]), float(settings.h0), 1
+    t, h = float(t_out[0]), float(settings.h0)
     status = rodas.OK
     wall = 0.0
+    i_out = 1
     while i_out < t_out.size:
-        t_stop = float(t_out[min(i_out + settings.chunk - 1, t_out.size - 1)])
         start = time.perf_counter()
-        status, t, h, i_out = rodas.advance(
-            y, f, t, h, t_stop, t_out, Y, i_out, coef, grid.dm, grid.dn,
+        status, t, h = rodas.advance(
+            y, f, t, h, float(t_out[i_out]), coef, grid.dm, grid.dn,
             settings.rtol, settings.atol, settings.h_max, settings.h_min, settings.max_steps, stats, ctrl,
         )  # fmt: skip
         wall += time.perf_counter() - start
-        if progress is not None:
-            progress(t)
         if status != rodas.OK:
             break
+        Y[i_out] = y
+        i_out += 1
+        if progress is not None and (i_out % settings.chunk == 0 or i_out == t_out.size):
+            progress(t)
     info = {
         "solver_wall_s": wall,
         "n_steps": int(stats[rodas.S_STEPS]),

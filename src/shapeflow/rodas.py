@@ -6,8 +6,8 @@ The Jacobian J (exact, analytic: :func:`shapeflow.dynamics.jacobian_blocks`) is
 block-tridiagonal, so each step costs one block LU, six block solves, six
 right-hand sides and one Jacobian. The embedded error estimate is the last
 stage k6; step sizes follow the standard controller with Gustafsson's
-predictive correction. Output between steps is cubic Hermite (order 3, exact
-at the step ends, using the right-hand sides that the method computes anyway).
+predictive correction. Every output time is a step end (no interpolation: the
+stiff strain fields would amplify interpolation errors into the velocities).
 """
 
 from __future__ import annotations
@@ -58,13 +58,12 @@ def _error_norm(k6, y0, y1, rtol, atol):
 
 
 @njit(cache=True)
-def advance(y, f0, t, h, t_stop, t_out, Y_out, i_out, coef, dm, dn, rtol, atol, h_max, h_min, max_steps, stats, ctrl):
-    """Integrate dy/dt = rhs(y) from t to t_stop, in place.
+def advance(y, f0, t, h, t_stop, coef, dm, dn, rtol, atol, h_max, h_min, max_steps, stats, ctrl):
+    """Integrate dy/dt = rhs(y) from t to exactly t_stop, in place.
 
-    y, f0: state and rhs(y) at t, (n,), updated. t_out (m,): sorted output times; rows
-    Y_out[i_out:] are filled for every t_out in (t, t_stop]. ctrl (2,): controller memory
-    (last accepted h, its error), kept between calls; ctrl[0] <= 0 means none yet.
-    Returns (status, t, h, i_out).
+    y, f0: state and rhs(y) at t, (n,), updated. h: proposed step. ctrl (2,): controller
+    memory (last accepted h, its error), kept between calls; ctrl[0] <= 0 means none yet.
+    Returns (status, t, h) with h the step proposed for the next call.
     """
     n = y.shape[0]
     nb = n // 6
@@ -86,7 +85,6 @@ def advance(y, f0, t, h, t_stop, t_out, Y_out, i_out, coef, dm, dn, rtol, atol, 
     k5 = np.empty(n)
     k6 = np.empty(n)
     ys = np.empty(n)
-    m_out = t_out.shape[0]
     status = OK
     need_jac = True
     while t < t_stop:
@@ -167,14 +165,6 @@ def advance(y, f0, t, h, t_stop, t_out, Y_out, i_out, coef, dm, dn, rtol, atol, 
                     break
                 continue
             t_new = t_stop if last else t + h
-            while i_out < m_out and t_out[i_out] <= t_new:
-                s = (t_out[i_out] - t) / h
-                h00 = (1.0 + 2.0 * s) * (1.0 - s) ** 2
-                h10 = s * (1.0 - s) ** 2
-                h01 = s * s * (3.0 - 2.0 * s)
-                h11 = s * s * (s - 1.0)
-                Y_out[i_out, :] = h00 * y + (h10 * h) * f0 + h01 * ys + (h11 * h) * f1
-                i_out += 1
             if ctrl[0] > 0.0:
                 fac_gus = (ctrl[0] / h) * (err * err / ctrl[1]) ** 0.25 / SAFETY
                 fac_gus = max(1.0 / FAC_MAX, min(1.0 / FAC_MIN, fac_gus))
@@ -194,4 +184,4 @@ def advance(y, f0, t, h, t_stop, t_out, Y_out, i_out, coef, dm, dn, rtol, atol, 
             if h < h_min:
                 status = STEP_COLLAPSE
                 break
-    return status, t, h, i_out
+    return status, t, h

@@ -1,0 +1,78 @@
+"""Observables of a run and the one-object summary behind ``shapeflow summary``."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import xarray as xr
+
+from .dynamics import rhs
+from .initial import pack
+from .io import grid_of, params_of
+
+#: Fraction of the run (at its end) over which windowed observables are averaged.
+WINDOW = 0.1
+
+
+def kappa_rate(ds: xr.Dataset, t_index: slice | int = slice(None)) -> np.ndarray:
+    """d kappa/dt (t, u) [1/(L T)] at the saved times, exact from the right-hand side:
+    (Pi2 dPi2/dt + Pi3 dPi3/dt) / kappa, or |dPi_perp/dt| where kappa = 0."""
+    params, grid = params_of(ds), grid_of(ds)
+    coef = params.coefficients(grid.n + 1)
+    h = np.atleast_3d(ds["h"].values[t_index]).reshape(-1, grid.n + 1, 3)
+    Pi = np.atleast_3d(ds["Pi"].values[t_index]).reshape(-1, grid.n + 1, 3)
+    out = np.zeros(Pi.shape[:2])
+    for k in range(Pi.shape[0]):
+        rate = rhs(pack(h[k], Pi[k], grid), coef, grid.dm, grid.dn).reshape(-1, 6)[:, 4:6]
+        p = Pi[k, 1:-1, 1:3]
+        kap = np.hypot(p[:, 0], p[:, 1])
+        proj = np.einsum("ij,ij->i", p, rate) / np.where(kap > 0, kap, 1.0)
+        out[k, 1:-1] = np.where(kap > 0, proj, np.hypot(rate[:, 0], rate[:, 1]))
+    return out
+
+
+def window(ds: xr.Dataset, fraction: float = WINDOW) -> slice:
+    """Index slice of the saved times in the last ``fraction`` of the run (at least one)."""
+    t = ds["t"].values
+    start = int(np.searchsorted(t, t[-1] - fraction * (t[-1] - t[0]), side="left"))
+    return slice(min(start, t.size - 1), None)
+
+
+def _mean_and_spread(x: np.ndarray) -> tuple[float, float]:
+    mean = float(np.mean(x))
+    return mean, float((x.max() - x.min()) / mean) if mean > 0 else 0.0
+
+
+def summary(ds: xr.Dataset) -> dict[str, object]:
+    """Scalar observables at the final time (``speed_*`` = |v| over the rod, ``angular_speed_*``
+    = |Omega|, ``kappa_bar`` = integral of kappa du, ``kappa_max``), ``dkappa_dt_mean`` over the
+    rod and the last 10% of the run, and the solver's cost and status."""
+    grid = grid_of(ds)
+    last = ds.isel(t=-1)
+    speed = np.linalg.norm(last["v"].values, axis=-1)
+    angular = np.linalg.norm(last["Omega"].values, axis=-1)
+    kappa = last["kappa"].values
+    speed_mean, speed_spread = _mean_and_spread(speed)
+    ang_mean, ang_spread = _mean_and_spread(angular)
+    config = json.loads(ds.attrs["config_json"])
+    stats = config["stats"]
+    out: dict[str, object] = {
+        "t_end": float(ds["t"].values[-1]),
+        "complete": bool(config["complete"]),
+        "message": config["message"],
+        "speed_mean": speed_mean,
+        "speed_spread": speed_spread,
+        "angular_speed_mean": ang_mean,
+        "angular_speed_spread": ang_spread,
+        "kappa_bar": float(grid.integrate(kappa)),
+        "kappa_max": float(kappa.max()),
+        "dkappa_dt_mean": float(np.mean(np.abs(kappa_rate(ds, window(ds))))),
+        "solver_wall_s": float(stats["solver_wall_s"]),
+        "n_steps": int(stats["n_steps"]),
+        "n_rhs_evals": int(stats["n_rhs_evals"]),
+        "n_jac_evals": int(stats["n_jac_evals"]),
+        "params": config["params"],
+        "grid": config["grid"],
+    }
+    return out

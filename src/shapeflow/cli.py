@@ -1,0 +1,199 @@
+"""The ``shapeflow`` command line (also ``python -m shapeflow``).
+
+Exit codes: 0 success, 2 refused input (nothing written), 3 solver failure
+(the partial trajectory is written, flagged incomplete).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from . import __version__
+from .model import PRESETS, ParameterError
+
+app = typer.Typer(
+    help="Shape-space dynamics of nonreciprocal active rods.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+
+EXIT_REFUSED = 2
+EXIT_SOLVER = 3
+
+
+def fail(message: str, code: int = EXIT_REFUSED) -> None:
+    """Print ``error: message`` to stderr and exit with ``code``."""
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(code)
+
+
+def refuse_bad_input(func: Callable) -> Callable:
+    """Turn ParameterError/FileFormatError raised by a command into a clean refusal."""
+    import functools
+
+    from .io import FileFormatError
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        try:
+            return func(*args, **kwargs)
+        except (ParameterError, FileFormatError) as exc:
+            fail(str(exc))
+
+    return wrapper
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"shapeflow {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def main_options(
+    version: Annotated[
+        Optional[bool], typer.Option("--version", callback=_version, is_eager=True, help="Print the version.")
+    ] = None,
+) -> None:
+    """Shape-space dynamics of nonreciprocal active rods."""
+
+
+def _progress_bar(t_end: float, quiet: bool):
+    """A context manager yielding progress(t) for the integrator (a rich bar on stderr)."""
+    from contextlib import contextmanager
+
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    @contextmanager
+    def bar():
+        if quiet:
+            yield None
+            return
+        columns = (
+            TextColumn("integrating"),
+            BarColumn(),
+            TextColumn("t = {task.completed:.4g} / {task.total:.4g}"),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+        )
+        with Progress(*columns, console=Console(stderr=True), transient=False) as progress:
+            task = progress.add_task("run", total=t_end)
+            yield lambda t: progress.update(task, completed=t)
+
+    return bar()
+
+
+@app.command()
+@refuse_bad_input
+def run(
+    preset: Annotated[Optional[str], typer.Option(help=f"Paper regime: {', '.join(PRESETS)}.")] = None,
+    alpha: Annotated[Optional[float], typer.Option(help="Active force alpha [kR_perp/L^2].")] = None,
+    beta: Annotated[Optional[float], typer.Option(help="Polar active torque beta [kR_perp/L].")] = None,
+    delta: Annotated[Optional[float], typer.Option(help="Chiral active torque delta [kR_perp/L].")] = None,
+    eps: Annotated[Optional[float], typer.Option(help="Odd active force eps [kR_perp/L^2].")] = None,
+    n: Annotated[int, typer.Option(help="Grid intervals N.")] = 100,
+    spacing: Annotated[str, typer.Option(help="Grid spacing: uniform or clustered.")] = "uniform",
+    rtol: Annotated[float, typer.Option(help="Relative tolerance.")] = 1e-6,
+    atol: Annotated[float, typer.Option(help="Absolute tolerance.")] = 1e-9,
+    t_end: Annotated[float, typer.Option(help="Final time [T].")] = 0.5,
+    n_out: Annotated[Optional[int], typer.Option(help="Number of output intervals (default 200).")] = None,
+    dt_out: Annotated[Optional[float], typer.Option(help="Output interval [T] (instead of --n-out).")] = None,
+    ic: Annotated[str, typer.Option(help="Initial condition: paper or random.")] = "paper",
+    seed: Annotated[int, typer.Option(help="Seed of the random initial condition.")] = 0,
+    out: Annotated[Path, typer.Option(help="Output NetCDF file.")] = Path("run.nc"),
+    quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
+) -> None:
+    """Simulate the rod and write the trajectory to a NetCDF file."""
+    from .grid import Grid
+    from .integrate import SolverFailure, SolverSettings
+    from .io import save
+    from .model import Params
+    from .simulate import simulate
+
+    activities = {"alpha": alpha, "beta": beta, "delta": delta, "eps": eps}
+    params = Params.preset(preset, **activities) if preset else Params(**{k: v for k, v in activities.items() if v is not None})
+    grid = Grid(n=n, spacing=spacing)
+    settings = SolverSettings(rtol=rtol, atol=atol)
+    if not (math.isfinite(t_end) and t_end > 0):
+        raise ParameterError(f"t_end={t_end} must be finite and > 0")
+    with _progress_bar(t_end, quiet) as progress:
+        try:
+            ds = simulate(params, t_end, n_out=n_out, dt_out=dt_out, grid=grid, settings=settings, y0=ic, seed=seed, progress=progress)
+        except SolverFailure as failure:
+            save(failure.dataset, out)
+            fail(f"{failure}; partial trajectory written to {out}", EXIT_SOLVER)
+    save(ds, out)
+    if not quiet:
+        typer.echo(f"wrote {out} ({ds.sizes['t']} frames, solver {ds.attrs['stat_solver_wall_s']:.3g} s)", err=True)
+
+
+@app.command()
+@refuse_bad_input
+def summary(
+    path: Annotated[Path, typer.Argument(help="A run file written by 'shapeflow run'.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """Print the observables of a run (speed, rotation, curvature, solver cost)."""
+    from .analysis import summary as compute_summary
+    from .io import load
+
+    result = compute_summary(load(path))
+    if as_json:
+        typer.echo(json.dumps(result))
+        return
+    for key, value in result.items():
+        if not isinstance(value, dict):
+            typer.echo(f"{key:>22}  {value:.6g}" if isinstance(value, float) else f"{key:>22}  {value}")
+
+
+#: The demo's runs: preset and final time [T].
+DEMO_RUNS = {"u-shape": 0.5, "hairpin": 0.6, "limit-cycle": 0.5, "chaos": 0.1}
+
+
+@app.command()
+@refuse_bad_input
+def demo(
+    out: Annotated[Path, typer.Option(help="Folder for the runs, figures and summaries.")] = Path("results"),
+    quiet: Annotated[bool, typer.Option(help="No progress bars.")] = False,
+) -> None:
+    """Simulate the paper's four regimes (N = 100) and write runs, figures and a summary table."""
+    from .analysis import summary as compute_summary
+    from .io import save
+    from .model import Params
+    from .plot import overview
+    from .simulate import simulate
+
+    out.mkdir(parents=True, exist_ok=True)
+    rows = {}
+    for preset, t_end in DEMO_RUNS.items():
+        with _progress_bar(t_end, quiet) as progress:
+            ds = simulate(Params.preset(preset), t_end, n_out=400, progress=progress)
+        save(ds, out / f"{preset}.nc")
+        overview(ds, out / f"{preset}.png")
+        rows[preset] = compute_summary(ds)
+    (out / "summary.json").write_text(json.dumps(rows, indent=2))
+    typer.echo(f"{'preset':>12} {'speed':>9} {'|Omega|':>9} {'kappa_bar':>9} {'dkappa/dt':>9} {'steps':>7} {'solver s':>8}")
+    for preset, r in rows.items():
+        typer.echo(
+            f"{preset:>12} {r['speed_mean']:9.4g} {r['angular_speed_mean']:9.4g} {r['kappa_bar']:9.4g} "
+            f"{r['dkappa_dt_mean']:9.3g} {r['n_steps']:7d} {r['solver_wall_s']:8.3f}"
+        )
+    typer.echo(f"runs (*.nc), figures (*.png) and summary.json are in {out}/")
+
+
+def main() -> None:
+    """Entry point of the console script."""
+    try:
+        app()
+    except KeyboardInterrupt:
+        typer.echo("interrupted", err=True)
+        sys.exit(130)
