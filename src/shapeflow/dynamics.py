@@ -103,12 +103,12 @@ rhs_numpy = _rhs  # plain numpy: the benchmark's baseline and the tests' referen
 # ----------------------------------------------------------------------------
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _cross(a0, a1, a2, b0, b1, b2):
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _node(y, j, n):
     """(w, Pi) at node j as six scalars; zero at the two end nodes."""
     if j == 0 or j == n:
@@ -117,7 +117,7 @@ def _node(y, j, n):
     return y[b], y[b + 1], y[b + 2], y[b + 3], y[b + 4], y[b + 5]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def midpoint_velocities(y, coef, dm, V):
     """(v, Omega) on the N cell midpoints into V (N, 6)."""
     n = dm.shape[0]
@@ -151,7 +151,7 @@ def midpoint_velocities(y, coef, dm, V):
         V[k, 5] = ((Mr2 - Ml2) * inv_d + c2 + d2 + m2) * igR
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rhs_from_velocities(y, dn, V, out):
     """dy/dt into out (6 (N-1),) from the midpoint velocities V (N, 6)."""
     for i in range(dn.shape[0]):
@@ -172,14 +172,14 @@ def rhs_from_velocities(y, dn, V, out):
         out[b + 5] = (V[i + 1, 5] - V[i, 5]) * inv_d + a2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rhs_into(y, coef, dm, dn, V, out):
     """dy/dt into out, using V (N, 6) as workspace (it ends holding the velocities)."""
     midpoint_velocities(y, coef, dm, V)
     rhs_from_velocities(y, dn, V, out)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rhs(y, coef, dm, dn):
     """Compiled dy/dt, shape (6 (N-1),)."""
     V = np.empty((dm.shape[0], 6))
@@ -193,7 +193,7 @@ def rhs(y, coef, dm, dn):
 # ----------------------------------------------------------------------------
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _hat(a0, a1, a2, out, r, c, s):
     """out[r:r+3, c:c+3] += s * hat(a), hat(a) b = a x b."""
     out[r + 0, c + 1] -= s * a2
@@ -204,7 +204,7 @@ def _hat(a0, a1, a2, out, r, c, s):
     out[r + 2, c + 1] += s * a0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _hat_diag(a0, a1, a2, k0, k1, k2, out, r, c, s):
     """out[r:r+3, c:c+3] += s * hat(a) diag(k0, k1, k2)."""
     out[r + 0, c + 1] -= s * a2 * k1
@@ -215,7 +215,7 @@ def _hat_diag(a0, a1, a2, k0, k1, k2, out, r, c, s):
     out[r + 2, c + 1] += s * a0 * k1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _midpoint_block(P, F, M, H, coef, j, sigma, dmk, igT, igR, out):
     """d(v, Omega)_k / d(w, Pi)_j for node j next to midpoint k, into out (6, 6).
 
@@ -252,7 +252,7 @@ def _midpoint_block(P, F, M, H, coef, j, sigma, dmk, igT, igR, out):
             out[3 + a, b] *= igR
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _node_times_block(p0, p1, p2, h0, h1, h2, a, B, out):
     """out += G B with G = d(ydot_i)/d(v, Omega)_midpoint = [[a I + P^/2, h^/2], [0, a I + P^/2]]."""
     for j in range(6):
@@ -269,7 +269,7 @@ def _node_times_block(p0, p1, p2, h0, h1, h2, a, B, out):
         out[5, j] += a * bb2 + 0.5 * e2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def jacobian_into(y, coef, dm, dn, V, B, lower, diag, upper):
     """Analytic Jacobian d(ydot)/dy as three block diagonals, in place.
 
@@ -326,7 +326,7 @@ def jacobian_into(y, coef, dm, dn, V, B, lower, diag, upper):
         _hat(ob0, ob1, ob2, diag[i], 3, 3, -1.0)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def jacobian_blocks(y, coef, dm, dn):
     """Analytic Jacobian as (lower, diag, upper), each (N-1, 6, 6); see :func:`jacobian_into`."""
     n = dm.shape[0]

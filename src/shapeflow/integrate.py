@@ -8,6 +8,7 @@ calling an optional ``progress(t)`` every ``chunk`` outputs. A failing solver ra
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable
@@ -16,6 +17,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from . import rodas
+from .dynamics import rhs
 from .grid import Grid
 from .model import ParameterError, Params
 
@@ -106,6 +108,18 @@ def _diagnosis(status: int, t: float, h: float, y: np.ndarray, f: np.ndarray, gr
     )
 
 
+@functools.cache
+def _warm_up() -> None:
+    """Compile (or load from numba's cache) the stepper on a tiny problem, so that the timed
+    integration (``solver_wall_s``) excludes compilation."""
+    grid = Grid(8)
+    coef = Params(alpha=1.0).coefficients(grid.n + 1)
+    y = np.full(grid.n_unknowns, 1e-6)
+    f = rhs(y, coef, grid.dm, grid.dn)
+    stats = np.zeros(rodas.N_STATS, dtype=np.int64)
+    rodas.advance(y, f, 0.0, 1e-6, 1e-5, coef, grid.dm, grid.dn, 1e-6, 1e-9, math.inf, 1e-14, 100, stats, np.zeros(2))
+
+
 def integrate(
     params: Params,
     grid: Grid,
@@ -120,8 +134,6 @@ def integrate(
     ``coef`` (10, N+1) overrides the per-node coefficients built from ``params``.
     Raises :class:`SolverFailure` (with the partial trajectory) when the stepper fails.
     """
-    from .dynamics import rhs
-
     t_out = np.asarray(t_out, dtype=float)
     if t_out.ndim != 1 or t_out.size < 2 or np.any(np.diff(t_out) <= 0):
         raise ParameterError("output times must be a strictly increasing 1-D array of >= 2 values")
@@ -131,7 +143,8 @@ def integrate(
     coef = params.coefficients(grid.n + 1) if coef is None else np.ascontiguousarray(coef, dtype=float)
     Y = np.full((t_out.size, y.size), np.nan)
     Y[0] = y
-    f = rhs(y, coef, grid.dm, grid.dn)  # compiles on first use, outside the timed section
+    _warm_up()
+    f = rhs(y, coef, grid.dm, grid.dn)
     stats = np.zeros(rodas.N_STATS, dtype=np.int64)
     stats[rodas.S_RHS] = 1
     ctrl = np.zeros(2)

@@ -14,7 +14,7 @@ from numba import njit
 BLOCK = 6
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def _lu_inplace(A, piv):
     """LU with partial pivoting of a small dense block A (b, b), in place. Returns False if singular."""
     b = BLOCK
@@ -43,7 +43,7 @@ def _lu_inplace(A, piv):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def _lu_solve_mat(LU, piv, X):
     """Solve in place LU X = P B for a block of columns X (b, m)."""
     b = BLOCK
@@ -72,19 +72,18 @@ def _lu_solve_mat(LU, piv, X):
             X[i, c] *= inv
 
 
-@njit(cache=True)
-def bt_factor(lower, diag, upper, LU, piv, Uc):
-    """Factor the block-tridiagonal matrix (block Thomas algorithm).
+@njit(cache=True, error_model="numpy")
+def bt_factor(lower, diag, upper, Dinv, Uc, work, piv):
+    """Factor the block-tridiagonal matrix (block Thomas with explicit pivot-block inverses).
 
-    D_i = diag[i] - lower[i] Uc[i-1] is LU-factored in place into LU[i] (pivots piv[i]),
-    and Uc[i] = D_i^{-1} upper[i]; LU, Uc (n, 6, 6), piv (n, 6). Returns False if a
-    pivot block is singular or non-finite.
+    D_i = diag[i] - lower[i] Uc[i-1], Dinv[i] = D_i^{-1} (by LU with partial pivoting),
+    Uc[i] = Dinv[i] upper[i]; Dinv, Uc (n, 6, 6); work (6, 6) and piv (6,) are scratch.
+    Returns False if a pivot block is singular or non-finite.
     """
     n = diag.shape[0]
     b = BLOCK
     for i in range(n):
-        W = LU[i]
-        W[:, :] = diag[i]
+        work[:, :] = diag[i]
         if i > 0:
             L = lower[i]
             U = Uc[i - 1]
@@ -92,52 +91,49 @@ def bt_factor(lower, diag, upper, LU, piv, Uc):
                 for k in range(b):
                     a = L[r, k]
                     for c in range(b):
-                        W[r, c] -= a * U[k, c]
-        if not _lu_inplace(W, piv[i]):
+                        work[r, c] -= a * U[k, c]
+        if not _lu_inplace(work, piv):
             return False
+        D = Dinv[i]
+        D[:, :] = 0.0
+        for r in range(b):
+            D[r, r] = 1.0
+        _lu_solve_mat(work, piv, D)
         if i < n - 1:
-            Uc[i, :, :] = upper[i]
-            _lu_solve_mat(W, piv[i], Uc[i])
+            Up = upper[i]
+            C = Uc[i]
+            for r in range(b):
+                for c in range(b):
+                    C[r, c] = 0.0
+                for k in range(b):
+                    a = D[r, k]
+                    for c in range(b):
+                        C[r, c] += a * Up[k, c]
     return True
 
 
-@njit(cache=True)
-def bt_solve(lower, LU, piv, Uc, x):
-    """Solve A x = rhs in place (x holds rhs on entry, (n*6,)) with the factors of :func:`bt_factor`."""
-    n = LU.shape[0]
+@njit(cache=True, error_model="numpy")
+def bt_solve(lower, Dinv, Uc, x, tmp):
+    """Solve A x = rhs in place (x holds rhs on entry, (n*6,)); tmp (6,) is scratch."""
+    n = Dinv.shape[0]
     b = BLOCK
     for i in range(n):
         o = i * b
-        if i > 0:
-            L = lower[i]
-            for r in range(b):
-                s = 0.0
+        for r in range(b):
+            s = x[o + r]
+            if i > 0:
                 for k in range(b):
-                    s += L[r, k] * x[o - b + k]
-                x[o + r] -= s
-        W = LU[i]
-        p = piv[i]
-        for k in range(b):
-            q = p[k]
-            if q != k:
-                tmp = x[o + k]
-                x[o + k] = x[o + q]
-                x[o + q] = tmp
-        for r in range(1, b):
-            s = x[o + r]
-            for k in range(r):
-                s -= W[r, k] * x[o + k]
-            x[o + r] = s
-        for r in range(b - 1, -1, -1):
-            s = x[o + r]
-            for k in range(r + 1, b):
-                s -= W[r, k] * x[o + k]
-            x[o + r] = s / W[r, r]
-    for i in range(n - 2, -1, -1):
-        o = i * b
-        U = Uc[i]
+                    s -= lower[i, r, k] * x[o - b + k]
+            tmp[r] = s
         for r in range(b):
             s = 0.0
             for k in range(b):
-                s += U[r, k] * x[o + b + k]
+                s += Dinv[i, r, k] * tmp[k]
+            x[o + r] = s
+    for i in range(n - 2, -1, -1):
+        o = i * b
+        for r in range(b):
+            s = 0.0
+            for k in range(b):
+                s += Uc[i, r, k] * x[o + b + k]
             x[o + r] -= s

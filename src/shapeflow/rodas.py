@@ -47,7 +47,7 @@ S_STEPS, S_REJECT, S_RHS, S_JAC, S_LU, S_SOLVE = range(6)
 N_STATS = 6
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _error_norm(k6, y0, y1, rtol, atol):
     s = 0.0
     for i in range(y0.shape[0]):
@@ -57,7 +57,7 @@ def _error_norm(k6, y0, y1, rtol, atol):
     return np.sqrt(s / y0.shape[0])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance(y, f0, t, h, t_stop, coef, dm, dn, rtol, atol, h_max, h_min, max_steps, stats, ctrl):
     """Integrate dy/dt = rhs(y) from t to exactly t_stop, in place.
 
@@ -73,9 +73,11 @@ def advance(y, f0, t, h, t_stop, coef, dm, dn, rtol, atol, h_max, h_min, max_ste
     Jd = np.empty((nb, 6, 6))
     Ju = np.empty((nb, 6, 6))
     Ad = np.empty((nb, 6, 6))
-    LU = np.empty((nb, 6, 6))
-    piv = np.empty((nb, 6), dtype=np.int64)
+    Dinv = np.empty((nb, 6, 6))
     Uc = np.empty((nb, 6, 6))
+    work = np.empty((6, 6))
+    piv = np.empty(6, dtype=np.int64)
+    tmp = np.empty(6)
     fs = np.empty(n)
     f1 = np.empty(n)
     k1 = np.empty(n)
@@ -110,38 +112,46 @@ def advance(y, f0, t, h, t_stop, coef, dm, dn, rtol, atol, h_max, h_min, max_ste
                     Ad[i, r, c] = -Jd[i, r, c]
                 Ad[i, r, r] += fac
         stats[S_LU] += 1
-        ok = bt_factor(Jl, Ad, Ju, LU, piv, Uc)
+        ok = bt_factor(Jl, Ad, Ju, Dinv, Uc, work, piv)
         err = np.inf
         if ok:
             # stage 1
             k1[:] = f0
-            bt_solve(Jl, LU, piv, Uc, k1)
-            # stage 2
-            ys[:] = y + A21 * k1
+            bt_solve(Jl, Dinv, Uc, k1, tmp)
+            # stages 2-6: k_i solves A k_i = rhs(y + sum_j a_ij k_j) + sum_j (c_ij / h) k_j
+            for j in range(n):
+                ys[j] = y[j] + A21 * k1[j]
             rhs_into(ys, coef, dm, dn, V, fs)
-            k2[:] = fs + (C21 / h) * k1
-            bt_solve(Jl, LU, piv, Uc, k2)
-            # stage 3
-            ys[:] = y + A31 * k1 + A32 * k2
+            for j in range(n):
+                k2[j] = fs[j] + (C21 / h) * k1[j]
+            bt_solve(Jl, Dinv, Uc, k2, tmp)
+            for j in range(n):
+                ys[j] = y[j] + A31 * k1[j] + A32 * k2[j]
             rhs_into(ys, coef, dm, dn, V, fs)
-            k3[:] = fs + (C31 * k1 + C32 * k2) / h
-            bt_solve(Jl, LU, piv, Uc, k3)
-            # stage 4
-            ys[:] = y + A41 * k1 + A42 * k2 + A43 * k3
+            for j in range(n):
+                k3[j] = fs[j] + (C31 * k1[j] + C32 * k2[j]) / h
+            bt_solve(Jl, Dinv, Uc, k3, tmp)
+            for j in range(n):
+                ys[j] = y[j] + A41 * k1[j] + A42 * k2[j] + A43 * k3[j]
             rhs_into(ys, coef, dm, dn, V, fs)
-            k4[:] = fs + (C41 * k1 + C42 * k2 + C43 * k3) / h
-            bt_solve(Jl, LU, piv, Uc, k4)
-            # stage 5
-            ys[:] = y + A51 * k1 + A52 * k2 + A53 * k3 + A54 * k4
+            for j in range(n):
+                k4[j] = fs[j] + (C41 * k1[j] + C42 * k2[j] + C43 * k3[j]) / h
+            bt_solve(Jl, Dinv, Uc, k4, tmp)
+            for j in range(n):
+                ys[j] = y[j] + A51 * k1[j] + A52 * k2[j] + A53 * k3[j] + A54 * k4[j]
             rhs_into(ys, coef, dm, dn, V, fs)
-            k5[:] = fs + (C51 * k1 + C52 * k2 + C53 * k3 + C54 * k4) / h
-            bt_solve(Jl, LU, piv, Uc, k5)
-            # stage 6 (embedded solution ys + k5, new solution ys + k5 + k6)
-            ys += k5
+            for j in range(n):
+                k5[j] = fs[j] + (C51 * k1[j] + C52 * k2[j] + C53 * k3[j] + C54 * k4[j]) / h
+            bt_solve(Jl, Dinv, Uc, k5, tmp)
+            # embedded solution ys + k5; new solution ys + k5 + k6 (stiffly accurate)
+            for j in range(n):
+                ys[j] += k5[j]
             rhs_into(ys, coef, dm, dn, V, fs)
-            k6[:] = fs + (C61 * k1 + C62 * k2 + C63 * k3 + C64 * k4 + C65 * k5) / h
-            bt_solve(Jl, LU, piv, Uc, k6)
-            ys += k6
+            for j in range(n):
+                k6[j] = fs[j] + (C61 * k1[j] + C62 * k2[j] + C63 * k3[j] + C64 * k4[j] + C65 * k5[j]) / h
+            bt_solve(Jl, Dinv, Uc, k6, tmp)
+            for j in range(n):
+                ys[j] += k6[j]
             stats[S_RHS] += 5
             stats[S_SOLVE] += 6
             err = _error_norm(k6, y, ys, rtol, atol)

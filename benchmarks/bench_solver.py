@@ -1,0 +1,201 @@
+"""Benchmark: the canonical runs at N = 100, rtol = 1e-6, atol = 1e-9 against a plain baseline.
+
+Baseline (measured in the same run): scipy's BDF (the solver of ``solve_ivp(method="BDF")``) with the numpy
+right-hand side (``dynamics.rhs_numpy``) and a finite-difference Jacobian restricted to the
+block-tridiagonal ``jac_sparsity``. shapeflow: compiled RODAS4 with the analytic Jacobian.
+
+Prints a table and writes JSON (default benchmarks/results/solver.json). Medians of
+``--repeats`` runs (default 3). Usage::
+
+    python benchmarks/bench_solver.py [--repeats 3] [--cases u-shape limit-cycle chaos] [--out FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.integrate import BDF
+from scipy.linalg import lapack
+
+import shapeflow as sf
+from shapeflow import dynamics, initial
+from shapeflow.integrate import integrate, output_times
+
+CASES = {"u-shape": (0.5, 200), "limit-cycle": (0.5, 2000), "chaos": (0.1, 200)}
+N, RTOL, ATOL = 100, 1e-6, 1e-9
+
+
+def period(t: np.ndarray, signal: np.ndarray) -> float | None:
+    """Mean spacing of upward zero crossings of signal - mean over the second half of the run."""
+    keep = t >= t[0] + 0.5 * (t[-1] - t[0])
+    t, x = t[keep], signal[keep] - signal[keep].mean()
+    i = np.flatnonzero((x[:-1] < 0) & (x[1:] >= 0))
+    if i.size < 3:
+        return None
+    crossings = t[i] - x[i] * (t[i + 1] - t[i]) / (x[i + 1] - x[i])
+    return float(np.mean(np.diff(crossings)))
+
+
+def observables(grid: sf.Grid, params: sf.Params, t: np.ndarray, Y: np.ndarray) -> dict[str, float | None]:
+    """Final mean speed and the period of the midpoint Pi3."""
+    v, _ = dynamics.node_velocities(Y[-1], params.coefficients(grid.n + 1), grid)
+    mid = Y[:, 6 * (grid.n // 2 - 1) + 5]
+    return {"speed": float(np.linalg.norm(v, axis=1).mean()), "period": period(t, mid)}
+
+
+def run_shapeflow(params: sf.Params, grid: sf.Grid, t_out: np.ndarray) -> dict:
+    traj = integrate(params, grid, initial.paper(grid), t_out, sf.SolverSettings(rtol=RTOL, atol=ATOL))
+    s = traj.stats
+    return {
+        "wall_s": s["solver_wall_s"],
+        "steps": s["n_steps"],
+        "rhs": s["n_rhs_evals"],
+        "jac": s["n_jac_evals"],
+        **observables(grid, params, traj.t, traj.Y),
+    }
+
+
+def run_baseline(params: sf.Params, grid: sf.Grid, t_out: np.ndarray) -> dict:
+    """scipy BDF stepped by hand (as solve_ivp does) to count its steps; outputs from its dense output."""
+    coef = params.coefficients(grid.n + 1)
+    start = time.perf_counter()
+    solver = BDF(
+        lambda t, y: dynamics.rhs_numpy(y, coef, grid.dm, grid.dn),
+        t_out[0],
+        initial.paper(grid),
+        t_out[-1],
+        rtol=RTOL,
+        atol=ATOL,
+        jac_sparsity=dynamics.jacobian_sparsity(grid.n_interior),
+    )
+    Y = np.empty((t_out.size, grid.n_unknowns))
+    Y[0] = solver.y
+    i, steps = 1, 0
+    while solver.status == "running":
+        message = solver.step()
+        if solver.status == "failed":
+            raise RuntimeError(f"baseline failed: {message}")
+        steps += 1
+        if i < t_out.size and t_out[i] <= solver.t:
+            dense = solver.dense_output()
+            while i < t_out.size and t_out[i] <= solver.t:
+                Y[i] = dense(t_out[i])
+                i += 1
+    wall = time.perf_counter() - start
+    return {
+        "wall_s": wall,
+        "steps": steps,
+        "rhs": int(solver.nfev),
+        "jac": int(solver.njev),
+        **observables(grid, params, t_out, Y),
+    }
+
+
+def reference_step_cost(params: sf.Params, grid: sf.Grid, repeats: int = 2000) -> float:
+    """Seconds for one banded LAPACK LU (dgbtrf) of I - gamma J plus one compiled right-hand side."""
+    coef = params.coefficients(grid.n + 1)
+    y = initial.random(grid, amplitude=1.0)
+    J = dynamics.blocks_to_dense(*dynamics.jacobian_blocks(y, coef, grid.dm, grid.dn))
+    A = np.eye(J.shape[0]) - 1e-5 * J
+    kl = ku = 11
+    ab = np.zeros((2 * kl + ku + 1, A.shape[0]))
+    for j in range(A.shape[0]):
+        for i in range(max(0, j - ku), min(A.shape[0], j + kl + 1)):
+            ab[kl + ku + i - j, j] = A[i, j]
+    samples = []
+    for _ in range(5):
+        start = time.perf_counter()
+        for _ in range(repeats):
+            lapack.dgbtrf(ab, kl, ku)
+            dynamics.rhs(y, coef, grid.dm, grid.dn)
+        samples.append((time.perf_counter() - start) / repeats)
+    return statistics.median(samples)
+
+
+def cold_compile_seconds() -> float:
+    """Wall time of a first small run in a fresh process with an empty numba cache."""
+    code = "import shapeflow as sf; sf.simulate(sf.Params(alpha=50), 0.01, n_out=2, grid=sf.Grid(20))"
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-c", code], check=True, env=env)
+        return time.perf_counter() - start
+
+
+def median_of(runs: list[dict]) -> dict:
+    out = {}
+    for key in runs[0]:
+        values = [r[key] for r in runs if r[key] is not None]
+        out[key] = statistics.median(values) if values else None
+    out["wall_s_all"] = [r["wall_s"] for r in runs]
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "solver.json")
+    args = parser.parse_args()
+
+    grid = sf.Grid(N)
+    sf.simulate(sf.Params(alpha=50), 0.01, n_out=2, grid=grid)  # load the compiled kernels
+    results: dict[str, object] = {
+        "machine": {"platform": platform.platform(), "python": platform.python_version(), "cpus": os.cpu_count()},
+        "settings": {"N": N, "rtol": RTOL, "atol": ATOL, "repeats": args.repeats},
+        "cold_compile_s": cold_compile_seconds(),
+        "cases": {},
+    }
+    ref = reference_step_cost(sf.Params.preset("limit-cycle"), grid)
+    results["reference_step_s"] = ref
+    for case in args.cases:
+        t_end, n_out = CASES[case]
+        params = sf.Params.preset(case)
+        t_out = output_times(t_end, n_out)
+        ours = median_of([run_shapeflow(params, grid, t_out) for _ in range(args.repeats)])
+        base = median_of([run_baseline(params, grid, t_out) for _ in range(args.repeats)])
+        per_step = ours["wall_s"] / ours["steps"]
+        row = {
+            "t_end": t_end,
+            "shapeflow": ours,
+            "baseline": base,
+            "speedup": base["wall_s"] / ours["wall_s"],
+            "us_per_step": 1e6 * per_step,
+            "per_step_vs_reference": per_step / ref,
+        }
+        if ours["period"] and base["period"]:
+            row["period_rel_diff"] = abs(ours["period"] / base["period"] - 1)
+        row["speed_rel_diff"] = abs(ours["speed"] / base["speed"] - 1)
+        results["cases"][case] = row
+        print(f"{case}: done ({ours['wall_s']:.3g} s vs baseline {base['wall_s']:.3g} s)", file=sys.stderr)
+
+    print(f"cold compile (first run, empty cache): {results['cold_compile_s']:.1f} s")
+    print(f"reference step (dgbtrf + one rhs): {1e6 * ref:.0f} us")
+    header = f"{'case':>12} {'ours s':>8} {'base s':>8} {'speedup':>8} {'steps':>7} {'rhs':>8} {'jac':>6} {'base rhs':>8} {'base jac':>8} {'us/step':>8} {'x ref':>6} {'speed':>9} {'period':>10} {'d period':>9}"
+    print(header)
+    for case, r in results["cases"].items():
+        o, b = r["shapeflow"], r["baseline"]
+        period_text = f"{o['period']:.6g}" if o["period"] else "-"
+        dp = f"{r['period_rel_diff']:.1e}" if "period_rel_diff" in r else "-"
+        print(
+            f"{case:>12} {o['wall_s']:8.3f} {b['wall_s']:8.2f} {r['speedup']:8.1f} {o['steps']:7.0f} {o['rhs']:8.0f} "
+            f"{o['jac']:6.0f} {b['rhs']:8.0f} {b['jac']:8.0f} {r['us_per_step']:8.0f} {r['per_step_vs_reference']:6.2f} "
+            f"{o['speed']:9.5g} {period_text:>10} {dp:>9}"
+        )
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(results, indent=2))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
