@@ -65,19 +65,16 @@ def test_bad_input_is_refused_before_any_work(tmp_path, args, name):
     assert not out.exists()
 
 
-def test_solver_failure_exits_nonzero_and_writes_partial_file(tmp_path, monkeypatch):
-    import shapeflow.cli as cli_module
-    from shapeflow.integrate import SolverSettings
-
-    monkeypatch.setattr("shapeflow.integrate.SolverSettings", lambda **kw: SolverSettings(max_steps=100, **kw))
+def test_solver_failure_exits_nonzero_and_writes_partial_file(tmp_path):
     out = tmp_path / "run.nc"
-    result = runner.invoke(cli_module.app, ["run", "--preset", "limit-cycle", "--out", str(out), "--quiet"])
+    result = runner.invoke(app, ["run", "--preset", "limit-cycle", "--max-steps", "100", "--out", str(out), "--quiet"])
     assert result.exit_code == 3
-    assert "max_steps" in result.stderr
+    assert "max_steps" in result.stderr and "t=" in result.stderr
     ds = sf.load(out)
-    assert ds.attrs["complete"] == 0
+    assert ds.attrs["complete"] == 0 and ds.attrs["status"] == "failed"
     summary = runner.invoke(app, ["summary", str(out), "--json"])
-    assert json.loads(summary.stdout)["complete"] is False
+    data = json.loads(summary.stdout)
+    assert data["complete"] is False and data["status"] == "failed"
 
 
 def test_summary_of_a_foreign_file_is_refused(tmp_path):

@@ -47,7 +47,8 @@ def _mean_and_spread(x: np.ndarray) -> tuple[float, float]:
 def summary(ds: xr.Dataset) -> dict[str, object]:
     """Scalar observables at the final time (``speed_*`` = |v| over the rod, ``angular_speed_*``
     = |Omega|, ``kappa_bar`` = integral of kappa du, ``kappa_max``), ``dkappa_dt_mean`` over the
-    rod and the last 10% of the run, and the solver's cost and status."""
+    rod and the last 10% of the run, the solver's cost and status, and the rigid motion in the
+    lab from the reconstruction (``com_speed``, ``rotation_rate``, over the last 10%)."""
     grid = grid_of(ds)
     last = ds.isel(t=-1)
     speed = np.linalg.norm(last["v"].values, axis=-1)
@@ -60,6 +61,7 @@ def summary(ds: xr.Dataset) -> dict[str, object]:
     out: dict[str, object] = {
         "t_end": float(ds["t"].values[-1]),
         "complete": bool(config["complete"]),
+        "status": config["status"],
         "message": config["message"],
         "speed_mean": speed_mean,
         "speed_spread": speed_spread,
@@ -75,4 +77,14 @@ def summary(ds: xr.Dataset) -> dict[str, object]:
         "params": config["params"],
         "grid": config["grid"],
     }
+    out.update(_rigid_motion(ds))
     return out
+
+
+def _rigid_motion(ds: xr.Dataset) -> dict[str, object]:
+    """Lab-frame observables from the reconstruction (None when fewer than 3 frames exist)."""
+    from .reconstruct import reconstruction_summary  # reconstruct builds on this module
+
+    if ds.sizes["t"] < 3:
+        return {"com_speed": None, "rotation_rate": None}
+    return reconstruction_summary(ds)

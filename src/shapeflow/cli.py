@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -15,7 +16,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from . import __version__
+from . import __version__, cli_reconstruct
 from .model import PRESETS, ParameterError
 
 app = typer.Typer(
@@ -92,6 +93,29 @@ def _progress_bar(t_end: float, quiet: bool):
     return bar()
 
 
+class StopOnSignal:
+    """Context manager: SIGINT/SIGTERM set ``reason`` (polled by the integrator) instead of killing."""
+
+    EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}
+
+    def __init__(self) -> None:
+        self.reason: str | None = None
+
+    def __enter__(self) -> "StopOnSignal":
+        self._saved = {sig: signal.signal(sig, self._handle) for sig in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for sig, handler in self._saved.items():
+            signal.signal(sig, handler)
+
+    def _handle(self, signum: int, frame) -> None:
+        self.reason = signal.Signals(signum).name
+
+    def __call__(self) -> str | None:
+        return self.reason
+
+
 @app.command()
 @refuse_bad_input
 def run(
@@ -109,28 +133,67 @@ def run(
     dt_out: Annotated[Optional[float], typer.Option(help="Output interval [T] (instead of --n-out).")] = None,
     ic: Annotated[str, typer.Option(help="Initial condition: paper or random.")] = "paper",
     seed: Annotated[int, typer.Option(help="Seed of the random initial condition.")] = 0,
-    out: Annotated[Path, typer.Option(help="Output NetCDF file.")] = Path("run.nc"),
+    max_steps: Annotated[int, typer.Option(help="Step budget of the whole run.")] = 5_000_000,
+    out: Annotated[Optional[Path], typer.Option(help="Output NetCDF file [default: run.nc, or the resumed file].")] = None,
+    checkpoint_every: Annotated[
+        Optional[float], typer.Option(help="Write the run so far to --out every DT of simulated time.")
+    ] = None,
+    resume: Annotated[
+        Optional[Path], typer.Option(help="Continue an interrupted run file (the file defines the run).")
+    ] = None,
+    reconstruct: Annotated[bool, typer.Option(help="Add the rod in space (r, frames) to the file.")] = False,
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
 ) -> None:
-    """Simulate the rod and write the trajectory to a NetCDF file."""
+    """Simulate the rod and write the trajectory to a NetCDF file.
+
+    SIGINT/SIGTERM stop the run cleanly: the frames so far are written, flagged
+    interrupted (resume with --resume FILE), and the exit code is 130/143.
+    """
     from .grid import Grid
     from .integrate import SolverFailure, SolverSettings
-    from .io import save
+    from .io import load, save
     from .model import Params
+    from .simulate import resume as resume_run
     from .simulate import simulate
 
-    activities = {"alpha": alpha, "beta": beta, "delta": delta, "eps": eps}
-    params = Params.preset(preset, **activities) if preset else Params(**{k: v for k, v in activities.items() if v is not None})
-    grid = Grid(n=n, spacing=spacing)
-    settings = SolverSettings(rtol=rtol, atol=atol)
-    if not (math.isfinite(t_end) and t_end > 0):
-        raise ParameterError(f"t_end={t_end} must be finite and > 0")
-    with _progress_bar(t_end, quiet) as progress:
+    if resume is not None:
+        given = {"preset": preset, "alpha": alpha, "beta": beta, "delta": delta, "eps": eps}
+        if any(v is not None for v in given.values()):
+            raise ParameterError("--resume continues the stored run; do not give --preset or activities with it")
+        previous = load(resume)
+        out = resume if out is None else out
+        t_total = float(json.loads(previous.attrs["config_json"])["schedule"]["t_end"])
+        start = lambda **hooks: resume_run(previous, **hooks)  # noqa: E731
+    else:
+        activities = {"alpha": alpha, "beta": beta, "delta": delta, "eps": eps}
+        kept = {k: v for k, v in activities.items() if v is not None}
+        params = Params.preset(preset, **activities) if preset else Params(**kept)
+        grid = Grid(n=n, spacing=spacing)
+        settings = SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps)
+        if not (math.isfinite(t_end) and t_end > 0):
+            raise ParameterError(f"t_end={t_end} must be finite and > 0")
+        out = Path("run.nc") if out is None else out
+        t_total = t_end
+
+        def start(**hooks):
+            return simulate(params, t_end, n_out=n_out, dt_out=dt_out, grid=grid, settings=settings, y0=ic, seed=seed, **hooks)
+
+    with _progress_bar(t_total, quiet) as progress, StopOnSignal() as stop:
         try:
-            ds = simulate(params, t_end, n_out=n_out, dt_out=dt_out, grid=grid, settings=settings, y0=ic, seed=seed, progress=progress)
+            ds = start(
+                progress=progress,
+                checkpoint=lambda partial: save(partial, out),
+                checkpoint_every=checkpoint_every,
+                should_stop=stop,
+            )
         except SolverFailure as failure:
             save(failure.dataset, out)
-            fail(f"{failure}; partial trajectory written to {out}", EXIT_SOLVER)
+            code = StopOnSignal.EXIT_CODES.get(stop.reason, EXIT_SOLVER)
+            fail(f"{failure}; partial trajectory written to {out}", code)
+    if reconstruct:
+        from .reconstruct import reconstruct_dataset
+
+        ds = reconstruct_dataset(ds)
     save(ds, out)
     if not quiet:
         typer.echo(f"wrote {out} ({ds.sizes['t']} frames, solver {ds.attrs['stat_solver_wall_s']:.3g} s)", err=True)
@@ -188,6 +251,9 @@ def demo(
             f"{r['dkappa_dt_mean']:9.3g} {r['n_steps']:7d} {r['solver_wall_s']:8.3f}"
         )
     typer.echo(f"runs (*.nc), figures (*.png) and summary.json are in {out}/")
+
+
+cli_reconstruct.register(app)
 
 
 def main() -> None:

@@ -29,6 +29,8 @@ class SolverSettings:
     rtol, atol: local error tolerances (per component: atol + rtol |y|).
     h0: first step; h_max: largest step (default: no limit); h_min: step-collapse limit.
     max_steps: step budget (accepted + rejected) for the whole run.
+    max_strain: largest |h - e1| component accepted at an output (beyond it the harmonic
+        elasticity of the model is meaningless and the run stops as failed).
     chunk: outputs between progress reports.
     """
 
@@ -38,6 +40,7 @@ class SolverSettings:
     h_max: float = math.inf
     h_min: float = 1e-14
     max_steps: int = 5_000_000
+    max_strain: float = 0.5
     chunk: int = 20
 
     def __post_init__(self) -> None:
@@ -53,6 +56,8 @@ class SolverSettings:
             raise ParameterError(f"h_min={self.h_min} must be in (0, h0={self.h0})")
         if isinstance(self.max_steps, bool) or int(self.max_steps) != self.max_steps or self.max_steps < 1:
             raise ParameterError(f"max_steps={self.max_steps} must be an integer >= 1")
+        if not (np.isfinite(self.max_strain) and self.max_strain > 0):
+            raise ParameterError(f"max_strain={self.max_strain} must be finite and > 0")
         if isinstance(self.chunk, bool) or int(self.chunk) != self.chunk or self.chunk < 1:
             raise ParameterError(f"chunk={self.chunk} must be an integer >= 1")
 
@@ -61,18 +66,55 @@ class SolverSettings:
 
 
 @dataclass
+class StepperState:
+    """What the stepper needs to continue a run exactly where it stopped.
+
+    i_out: number of output frames done; h: proposed next step; ctrl (2,): step-size
+    controller memory; stats (rodas.N_STATS,) int64 counters; wall_s: integration time so far.
+    """
+
+    i_out: int = 1
+    h: float = 0.0
+    ctrl: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    stats: np.ndarray = field(default_factory=lambda: np.zeros(rodas.N_STATS, dtype=np.int64))
+    wall_s: float = 0.0
+
+    def as_dict(self) -> dict[str, object]:
+        return {"i_out": self.i_out, "h": self.h, "ctrl": self.ctrl.tolist(), "stats": self.stats.tolist(), "wall_s": self.wall_s}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "StepperState":
+        return cls(int(d["i_out"]), float(d["h"]), np.array(d["ctrl"], float), np.array(d["stats"], np.int64), float(d["wall_s"]))
+
+
+#: Run status values: finished, stopped by the solver, stopped by a signal or a caller.
+COMPLETE, FAILED, INTERRUPTED = "complete", "failed", "interrupted"
+
+
+@dataclass
 class Trajectory:
-    """States Y (n_t, 6 (N-1)) at times t (n_t,), with solver statistics."""
+    """States Y (n_t, 6 (N-1)) at times t (n_t,) of the schedule ``t_out``, with solver statistics.
+
+    For a run that stopped early (``status`` failed or interrupted) t and Y hold the frames
+    done so far and ``stepper`` the state to resume from.
+    """
 
     t: np.ndarray
     Y: np.ndarray
-    stats: dict[str, float] = field(default_factory=dict)
-    complete: bool = True
+    t_out: np.ndarray
+    stepper: StepperState
+    stats: dict[str, object] = field(default_factory=dict)
+    status: str = COMPLETE
     message: str = "ok"
+
+    @property
+    def complete(self) -> bool:
+        return self.status == COMPLETE
 
 
 class SolverFailure(RuntimeError):
-    """The integrator stopped before t_end; ``.trajectory`` holds what was computed."""
+    """The run stopped before t_end; ``.trajectory`` holds what was computed
+    (``trajectory.status`` says whether the solver failed or the run was interrupted)."""
 
     def __init__(self, message: str, trajectory: Trajectory):
         super().__init__(message)
@@ -95,17 +137,31 @@ def output_times(t_end: float, n_out: int | None = None, dt_out: float | None = 
     return np.linspace(0.0, t_end, int(n_out) + 1)
 
 
-def _diagnosis(status: int, t: float, h: float, y: np.ndarray, f: np.ndarray, grid: Grid) -> str:
-    names = ("h1-1", "h2", "h3", "Pi1", "Pi2", "Pi3")
-    bad = ~np.isfinite(y) | ~np.isfinite(f)
-    score = np.where(bad, np.inf, np.abs(f))
-    idx = int(np.argmax(score)) if score.size else 0
+FIELD_NAMES = ("h1-1", "h2", "h3", "Pi1", "Pi2", "Pi3")
+
+
+def _worst(values: np.ndarray, grid: Grid) -> str:
+    """Name, node and value of the largest-magnitude (or first non-finite) entry of a state-like vector."""
+    score = np.where(np.isfinite(values), np.abs(values), np.inf)
+    idx = int(np.argmax(score))
     node = idx // 6 + 1
+    return f"{FIELD_NAMES[idx % 6]} at node {node} (u={grid.u[node]:.4g}): {values[idx]:.3g}"
+
+
+def _diagnosis(status: int, t: float, h: float, y: np.ndarray, f: np.ndarray, grid: Grid) -> str:
     return (
         f"solver failed at t={t:.6g} (last step h={h:.3g}): {rodas.STATUS_TEXT[status]}; "
-        f"worst field {names[idx % 6]} at node {node} (u={grid.u[node]:.4g}): "
-        f"value {y[idx]:.3g}, rate {f[idx]:.3g}"
+        f"worst rate {_worst(f, grid)}; worst field {_worst(y, grid)}"
     )
+
+
+def _validity(y: np.ndarray, settings: SolverSettings, grid: Grid) -> str | None:
+    """A message if the strain |h - e1| exceeds ``settings.max_strain`` (outside the model's validity)."""
+    strain = y.reshape(-1, 6).copy()
+    strain[:, 3:] = 0.0  # only the strain fields h - e1 count
+    if np.all(np.abs(strain) <= settings.max_strain):
+        return None
+    return f"the state left the model's validity (strain |h - e1| > max_strain={settings.max_strain:g}): {_worst(strain.reshape(-1), grid)}"
 
 
 @functools.cache
@@ -120,6 +176,22 @@ def _warm_up() -> None:
     rodas.advance(y, f, 0.0, 1e-6, 1e-5, coef, grid.dm, grid.dn, 1e-6, 1e-9, math.inf, 1e-14, 100, stats, np.zeros(2))
 
 
+def _stats(state: StepperState, t: float) -> dict[str, object]:
+    st = state.stats
+    return {
+        "solver_wall_s": state.wall_s,
+        "n_steps": int(st[rodas.S_STEPS]),
+        "n_rejected": int(st[rodas.S_REJECT]),
+        "n_rhs_evals": int(st[rodas.S_RHS]),
+        "n_jac_evals": int(st[rodas.S_JAC]),
+        "n_lu": int(st[rodas.S_LU]),
+        "n_solves": int(st[rodas.S_SOLVE]),
+        "last_step": state.h,
+        "t_reached": t,
+        "method": "RODAS4 (Rosenbrock 4(3), analytic block-tridiagonal Jacobian)",
+    }
+
+
 def integrate(
     params: Params,
     grid: Grid,
@@ -128,57 +200,71 @@ def integrate(
     settings: SolverSettings = SolverSettings(),
     progress: Callable[[float], None] | None = None,
     coef: np.ndarray | None = None,
+    resume: tuple[np.ndarray, StepperState] | None = None,
+    checkpoint: Callable[[Trajectory], None] | None = None,
+    checkpoint_every: float | None = None,
+    should_stop: Callable[[], str | None] | None = None,
 ) -> Trajectory:
     """Integrate from y0 at t_out[0] and return the states at all of ``t_out``.
 
-    ``coef`` (10, N+1) overrides the per-node coefficients built from ``params``.
-    Raises :class:`SolverFailure` (with the partial trajectory) when the stepper fails.
+    coef (10, N+1): per-node coefficients (default: from ``params``). resume: frames done
+    (i_out, 6 (N-1)) and the stepper state of an earlier partial run, continued exactly.
+    checkpoint(partial trajectory) is called at the first output at or after every multiple of
+    ``checkpoint_every`` [T]. should_stop() is polled after each output; a non-None reason
+    stops the run. Raises :class:`SolverFailure` (carrying the partial trajectory) when the
+    stepper fails, the state leaves the model's validity, or the run is stopped.
     """
     t_out = np.asarray(t_out, dtype=float)
     if t_out.ndim != 1 or t_out.size < 2 or np.any(np.diff(t_out) <= 0):
         raise ParameterError("output times must be a strictly increasing 1-D array of >= 2 values")
-    y = np.array(y0, dtype=float, copy=True)
-    if y.shape != (grid.n_unknowns,):
-        raise ParameterError(f"initial state has shape {y.shape}; expected ({grid.n_unknowns},)")
+    if checkpoint_every is not None and not (np.isfinite(checkpoint_every) and checkpoint_every > 0):
+        raise ParameterError(f"checkpoint_every={checkpoint_every} must be finite and > 0")
     coef = params.coefficients(grid.n + 1) if coef is None else np.ascontiguousarray(coef, dtype=float)
-    Y = np.full((t_out.size, y.size), np.nan)
-    Y[0] = y
+    Y = np.full((t_out.size, grid.n_unknowns), np.nan)
+    if resume is None:
+        y = np.array(y0, dtype=float, copy=True)
+        if y.shape != (grid.n_unknowns,):
+            raise ParameterError(f"initial state has shape {y.shape}; expected ({grid.n_unknowns},)")
+        Y[0] = y
+        state = StepperState(h=float(settings.h0))
+        state.stats[rodas.S_RHS] = 1
+    else:
+        done, state = resume
+        Y[: state.i_out] = done
+        y = Y[state.i_out - 1].copy()
     _warm_up()
     f = rhs(y, coef, grid.dm, grid.dn)
-    stats = np.zeros(rodas.N_STATS, dtype=np.int64)
-    stats[rodas.S_RHS] = 1
-    ctrl = np.zeros(2)
-    t, h = float(t_out[0]), float(settings.h0)
-    status = rodas.OK
-    wall = 0.0
-    i_out = 1
-    while i_out < t_out.size:
+    t = float(t_out[state.i_out - 1])
+    next_checkpoint = None if checkpoint_every is None else (np.floor(t / checkpoint_every) + 1) * checkpoint_every
+
+    def partial(status: str, message: str) -> Trajectory:
+        i = state.i_out
+        return Trajectory(t_out[:i].copy(), Y[:i].copy(), t_out, state, _stats(state, t), status, message)
+
+    while state.i_out < t_out.size:
         start = time.perf_counter()
-        status, t, h = rodas.advance(
-            y, f, t, h, float(t_out[i_out]), coef, grid.dm, grid.dn,
-            settings.rtol, settings.atol, settings.h_max, settings.h_min, settings.max_steps, stats, ctrl,
+        status, t, state.h = rodas.advance(
+            y, f, t, state.h, float(t_out[state.i_out]), coef, grid.dm, grid.dn,
+            settings.rtol, settings.atol, settings.h_max, settings.h_min, settings.max_steps, state.stats, state.ctrl,
         )  # fmt: skip
-        wall += time.perf_counter() - start
+        state.wall_s += time.perf_counter() - start
         if status != rodas.OK:
-            break
-        Y[i_out] = y
-        i_out += 1
-        if progress is not None and (i_out % settings.chunk == 0 or i_out == t_out.size):
+            raise SolverFailure(*_failure(partial, FAILED, _diagnosis(status, t, state.h, y, f, grid)))
+        invalid = _validity(y, settings, grid)
+        if invalid is not None:
+            raise SolverFailure(*_failure(partial, FAILED, f"solver stopped at t={t:.6g}: {invalid}"))
+        Y[state.i_out] = y
+        state.i_out += 1
+        if progress is not None and (state.i_out % settings.chunk == 0 or state.i_out == t_out.size):
             progress(t)
-    info = {
-        "solver_wall_s": wall,
-        "n_steps": int(stats[rodas.S_STEPS]),
-        "n_rejected": int(stats[rodas.S_REJECT]),
-        "n_rhs_evals": int(stats[rodas.S_RHS]),
-        "n_jac_evals": int(stats[rodas.S_JAC]),
-        "n_lu": int(stats[rodas.S_LU]),
-        "n_solves": int(stats[rodas.S_SOLVE]),
-        "last_step": h,
-        "t_reached": t,
-        "method": "RODAS4 (Rosenbrock 4(3), analytic block-tridiagonal Jacobian)",
-    }
-    if status != rodas.OK:
-        message = _diagnosis(status, t, h, y, f, grid)
-        partial = Trajectory(t_out[:i_out].copy(), Y[:i_out].copy(), info, complete=False, message=message)
-        raise SolverFailure(message, partial)
-    return Trajectory(t_out.copy(), Y, info)
+        reason = should_stop() if should_stop is not None else None
+        if reason is not None and state.i_out < t_out.size:
+            raise SolverFailure(*_failure(partial, INTERRUPTED, f"run interrupted at t={t:.6g} ({reason})"))
+        if next_checkpoint is not None and t >= next_checkpoint * (1 - 1e-12) and state.i_out < t_out.size:
+            checkpoint(partial(INTERRUPTED, f"checkpoint at t={t:.6g}; resume to continue"))
+            next_checkpoint = (np.floor(t / checkpoint_every * (1 + 1e-12)) + 1) * checkpoint_every
+    return Trajectory(t_out.copy(), Y, t_out, state, _stats(state, t))
+
+
+def _failure(partial: Callable[[str, str], Trajectory], status: str, message: str) -> tuple[str, Trajectory]:
+    return message, partial(status, message)

@@ -6,16 +6,25 @@ Layout of a run file:
 - ``h``, ``Pi``, ``v``, ``Omega`` (t, u, component): frame components of the strain,
   curvature-twist, velocity and angular velocity on the nodes; ``kappa`` (t, u) the
   scalar curvature sqrt(Pi2^2 + Pi3^2) [1/L]
+- ``state`` (unknown,): the exact solver state at the last frame (for resuming)
 - attrs: ``param_*`` (every :class:`~shapeflow.model.Params` field), ``grid_*``,
-  ``solver_*`` (settings), ``stat_*`` (solver statistics), ``complete`` (1/0),
-  ``message``, ``schema_version``, ``shapeflow_version``, and ``config_json``
-  (everything above as one JSON object).
+  ``solver_*`` (settings), ``stat_*`` (solver statistics), ``status``
+  (complete / failed / interrupted), ``complete`` (1/0), ``message``, provenance
+  (``shapeflow_version``, ``git_commit``, ``host``, ``command_line``, ``created_utc``),
+  ``schema_version``, ``sha256`` (checksum of the numbers, checked on load), and
+  ``config_json`` (all of it as one JSON object, with the output schedule and the
+  stepper state needed to resume).
 """
 
 from __future__ import annotations
 
+import datetime
+import hashlib
 import json
 import os
+import socket
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -37,8 +46,25 @@ class FileFormatError(ValueError):
     """A file that is not a readable shapeflow run."""
 
 
+def _provenance() -> dict[str, str]:
+    """Package version, git commit of the source tree (if any), host, command line, time."""
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True, text=True, timeout=5
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        commit = ""
+    return {
+        "shapeflow_version": __version__,
+        "git_commit": commit or "unknown",
+        "host": socket.gethostname(),
+        "command_line": " ".join(sys.argv),
+        "created_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    }
+
+
 def to_dataset(traj: Trajectory, params: Params, grid: Grid, settings: SolverSettings) -> xr.Dataset:
-    """Node fields, velocities and metadata of a trajectory as a Dataset."""
+    """Node fields, velocities and metadata of a (possibly partial) trajectory as a Dataset."""
     coef = params.coefficients(grid.n + 1)
     h, Pi = unpack(traj.Y, grid)
     v = np.empty_like(h)
@@ -53,6 +79,11 @@ def to_dataset(traj: Trajectory, params: Params, grid: Grid, settings: SolverSet
             "v": (dims, v, {"long_name": "velocity v (frame components)", "units": "L/T"}),
             "Omega": (dims, Om, {"long_name": "angular velocity Omega (frame components)", "units": "1/T"}),
             "kappa": (("t", "u"), np.hypot(Pi[..., 1], Pi[..., 2]), {"long_name": "scalar curvature", "units": "1/L"}),
+            "state": (
+                ("unknown",),
+                traj.Y[-1],
+                {"long_name": "exact solver state (w = h - e1, Pi on interior nodes) at the last frame"},
+            ),
         },
         coords={"t": ("t", traj.t, {"units": "T"}), "u": ("u", grid.u, {"units": "L"}), "component": [1, 2, 3]},
     )
@@ -60,39 +91,66 @@ def to_dataset(traj: Trajectory, params: Params, grid: Grid, settings: SolverSet
         "params": params.as_dict(),
         "grid": grid.as_dict(),
         "solver": settings.as_dict(),
+        "schedule": {"t_end": float(traj.t_out[-1]), "n_out": int(traj.t_out.size - 1)},
         "stats": traj.stats,
-        "complete": bool(traj.complete),
+        "status": traj.status,
+        "complete": traj.complete,
         "message": traj.message,
+        "stepper": traj.stepper.as_dict(),
+        "provenance": _provenance(),
     }
     attrs: dict[str, object] = {f"param_{k}": v for k, v in params.as_dict().items()}
     attrs.update({f"grid_{k}": v for k, v in grid.as_dict().items()})
     attrs.update({f"solver_{k}": v for k, v in settings.as_dict().items()})
     attrs.update({f"stat_{k}": v for k, v in traj.stats.items()})
+    attrs.update(config["provenance"])
     attrs.update(
         complete=int(traj.complete),
+        status=traj.status,
         message=traj.message,
         schema_version=SCHEMA_VERSION,
-        shapeflow_version=__version__,
         config_json=json.dumps(config),
     )
     ds.attrs = attrs
     return ds
 
 
+def config_of(ds: xr.Dataset) -> dict:
+    """Everything stored about a run (params, grid, solver, schedule, stats, status, stepper, provenance)."""
+    return json.loads(ds.attrs["config_json"])
+
+
 def params_of(ds: xr.Dataset) -> Params:
     """The :class:`Params` stored in a run Dataset."""
-    return Params(**json.loads(ds.attrs["config_json"])["params"])
+    return Params(**config_of(ds)["params"])
 
 
 def grid_of(ds: xr.Dataset) -> Grid:
     """The :class:`Grid` stored in a run Dataset."""
-    return Grid(**json.loads(ds.attrs["config_json"])["grid"])
+    return Grid(**config_of(ds)["grid"])
+
+
+def settings_of(ds: xr.Dataset) -> SolverSettings:
+    """The :class:`SolverSettings` stored in a run Dataset."""
+    values = config_of(ds)["solver"]
+    return SolverSettings(**{k: int(v) if k in ("max_steps", "chunk") else v for k, v in values.items()})
+
+
+def checksum(ds: xr.Dataset) -> str:
+    """SHA-256 over the run's numerical content (coordinates and data variables, in a fixed order)."""
+    digest = hashlib.sha256()
+    for name in sorted(ds.coords) + sorted(ds.data_vars):
+        digest.update(name.encode())
+        digest.update(np.ascontiguousarray(ds[name].values).tobytes())
+    return digest.hexdigest()
 
 
 def save(ds: xr.Dataset, path: str | os.PathLike) -> Path:
-    """Write ``ds`` to NetCDF atomically (temporary file in the same folder, fsync, rename)."""
+    """Write ``ds`` to NetCDF atomically (temporary file in the same folder, fsync, rename), with a
+    SHA-256 of its numbers in the ``sha256`` attribute so that damage is detected on load."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    ds = ds.assign_attrs(sha256=checksum(ds))
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     try:
@@ -123,4 +181,10 @@ def load(path: str | os.PathLike) -> xr.Dataset:
         raise FileFormatError(
             f"{path}: schema version {ds.attrs['schema_version']} is newer than this shapeflow's ({SCHEMA_VERSION})"
         )
+    if ds.attrs.get("sha256") != checksum(ds):
+        raise FileFormatError(f"{path}: the data do not match the file's checksum (damaged or edited file)")
+    try:
+        config_of(ds)
+    except (KeyError, ValueError) as exc:
+        raise FileFormatError(f"{path}: damaged run metadata ({exc})") from None
     return ds

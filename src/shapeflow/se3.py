@@ -9,20 +9,16 @@ over leading axes.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-#: Below this angle [rad] the exponential's coefficients come from their Taylor series
-#: (through theta^8: truncation < 1e-17; the closed forms lose digits to cancellation).
-SERIES_ANGLE = 0.1
+#: Below this angle [rad] the exponential's coefficients come from their Taylor series, whose
+#: truncation after theta^18 leaves < 1e-19; above it the closed forms lose < 1e-15 to cancellation.
+SERIES_ANGLE = 1.0
 
-# Taylor coefficients in theta^2 of sin(t)/t, (1 - cos t)/t^2, (t - sin t)/t^3.
-_SERIES = np.array(
-    [
-        [1.0, -1 / 6, 1 / 120, -1 / 5040, 1 / 362880],
-        [1 / 2, -1 / 24, 1 / 720, -1 / 40320, 1 / 3628800],
-        [1 / 6, -1 / 120, 1 / 5040, -1 / 362880, 1 / 39916800],
-    ]
-)
+# Taylor coefficients in theta^2 of sin(t)/t, (1 - cos t)/t^2, (t - sin t)/t^3: (-1)^k / (2k + m)!.
+_SERIES = np.array([[(-1) ** k / math.factorial(2 * k + m) for k in range(10)] for m in (1, 2, 3)])
 
 
 def hat(a: np.ndarray) -> np.ndarray:
@@ -51,12 +47,17 @@ def exp_coefficients(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
     return tuple(np.where(small, np.polynomial.polynomial.polyval(t2, c), f) for c, f in zip(_SERIES, closed))
 
 
+def _rodrigues(w: np.ndarray, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """I + A hat(w) + B hat(w)^2, with hat(w)^2 = w w^T - |w|^2 I."""
+    W2 = w[..., :, None] * w[..., None, :] - np.einsum("...i,...i->...", w, w)[..., None, None] * np.eye(3)
+    return np.eye(3) + A[..., None, None] * hat(w) + B[..., None, None] * W2
+
+
 def so3_exp(w: np.ndarray) -> np.ndarray:
     """Rotation matrix exp(hat(w)) (..., 3, 3) of a rotation vector w (..., 3) [rad] (Rodrigues)."""
     w = np.asarray(w, dtype=float)
     A, B, _ = exp_coefficients(np.linalg.norm(w, axis=-1))
-    W = hat(w)
-    return np.eye(3) + A[..., None, None] * W + B[..., None, None] * (W @ W)
+    return _rodrigues(w, A, B)
 
 
 def se3_exp(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -64,12 +65,11 @@ def se3_exp(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     r = (I + B hat(w) + C hat(w)^2) v, the closed form of the 4x4 matrix exponential."""
     xi = np.asarray(xi, dtype=float)
     v, w = xi[..., :3], xi[..., 3:]
-    A, B, C = exp_coefficients(np.linalg.norm(w, axis=-1))
-    W = hat(w)
-    W2 = W @ W
-    R = np.eye(3) + A[..., None, None] * W + B[..., None, None] * W2
-    r = v + B[..., None] * np.cross(w, v) + C[..., None] * np.einsum("...ij,...j->...i", W2, v)
-    return R, r
+    theta2 = np.einsum("...i,...i->...", w, w)
+    A, B, C = exp_coefficients(np.sqrt(theta2))
+    wv = np.einsum("...i,...i->...", w, v)
+    r = v + B[..., None] * np.cross(w, v) + C[..., None] * (wv[..., None] * w - theta2[..., None] * v)
+    return _rodrigues(w, A, B), r
 
 
 def so3_log(R: np.ndarray) -> np.ndarray:

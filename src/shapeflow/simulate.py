@@ -9,8 +9,9 @@ import xarray as xr
 
 from . import initial
 from .grid import Grid
-from .integrate import SolverFailure, SolverSettings, Trajectory, integrate, output_times
-from .io import to_dataset
+from .initial import pack
+from .integrate import INTERRUPTED, SolverFailure, SolverSettings, StepperState, Trajectory, integrate, output_times
+from .io import config_of, grid_of, params_of, settings_of, to_dataset
 from .model import ParameterError, Params
 
 
@@ -35,21 +36,62 @@ def simulate(
     dt_out: float | None = None,
     seed: int = 0,
     progress: Callable[[float], None] | None = None,
+    checkpoint: Callable[[xr.Dataset], None] | None = None,
+    checkpoint_every: float | None = None,
+    should_stop: Callable[[], str | None] | None = None,
 ) -> xr.Dataset:
     """Integrate the shape-space system from t = 0 to ``t_end`` and return the trajectory.
 
     params: physical parameters; grid: default ``Grid(100)``; settings: solver settings;
     y0: initial condition ("paper", "random" with ``seed``, or an interior state array
     from :mod:`shapeflow.initial`); outputs at ``n_out`` intervals or spacing ``dt_out``.
-    Returns an xarray Dataset (see :func:`shapeflow.io.to_dataset`). On solver failure
-    raises :class:`SolverFailure` whose ``.dataset`` holds the partial trajectory.
+    checkpoint(partial Dataset) is called every ``checkpoint_every`` [T] of simulated time;
+    should_stop() -> reason or None is polled after each output.
+    Returns an xarray Dataset (see :mod:`shapeflow.io`). When the run stops early raises
+    :class:`SolverFailure` whose ``.dataset`` holds the partial trajectory.
     """
     grid = Grid() if grid is None else grid
     settings = SolverSettings() if settings is None else settings
     t_out = output_times(t_end, n_out, dt_out)
     y = initial_state(grid, y0, seed)
+    return _run(params, grid, settings, t_out, y, None, progress, checkpoint, checkpoint_every, should_stop)
+
+
+def resume(
+    ds: xr.Dataset,
+    progress: Callable[[float], None] | None = None,
+    checkpoint: Callable[[xr.Dataset], None] | None = None,
+    checkpoint_every: float | None = None,
+    should_stop: Callable[[], str | None] | None = None,
+) -> xr.Dataset:
+    """Continue an interrupted run (a Dataset with status "interrupted") to its t_end, exactly
+    as if it had not stopped: same parameters, schedule and stepper state."""
+    config = config_of(ds)
+    if config["status"] != INTERRUPTED:
+        raise ParameterError(f"cannot resume a run whose status is {config['status']!r}; only 'interrupted' runs resume")
+    params, grid, settings = params_of(ds), grid_of(ds), settings_of(ds)
+    t_out = output_times(config["schedule"]["t_end"], config["schedule"]["n_out"])
+    stepper = StepperState.from_dict(config["stepper"])
+    h, Pi = ds["h"].values, ds["Pi"].values
+    done = np.array([pack(h[k], Pi[k], grid) for k in range(ds.sizes["t"])])
+    done[-1] = ds["state"].values  # exact, not rebuilt from h = e1 + w
+    if done.shape[0] != stepper.i_out or not np.array_equal(ds["t"].values, t_out[: stepper.i_out]):
+        raise ParameterError("the run file's frames do not match its stored schedule; it cannot be resumed")
+    return _run(params, grid, settings, t_out, None, (done, stepper), progress, checkpoint, checkpoint_every, should_stop)
+
+
+def _run(params, grid, settings, t_out, y, resume_from, progress, checkpoint, checkpoint_every, should_stop) -> xr.Dataset:
+    def save_partial(partial: Trajectory) -> None:
+        checkpoint(to_dataset(partial, params, grid, settings))
+
     try:
-        traj: Trajectory = integrate(params, grid, y, t_out, settings, progress)
+        traj: Trajectory = integrate(
+            params, grid, y, t_out, settings, progress,
+            resume=resume_from,
+            checkpoint=save_partial if checkpoint is not None else None,
+            checkpoint_every=checkpoint_every,
+            should_stop=should_stop,
+        )  # fmt: skip
     except SolverFailure as failure:
         failure.dataset = to_dataset(failure.trajectory, params, grid, settings)
         raise
