@@ -19,6 +19,7 @@ import numpy as np
 from .model import ParameterError
 
 MIN_INTERVALS = 8
+MAX_INTERVALS = 100_000
 SPACINGS = ("uniform", "clustered")
 
 
@@ -36,13 +37,13 @@ class Grid:
     dn: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        if isinstance(self.n, bool) or not isinstance(self.n, (int, np.integer)) or self.n < MIN_INTERVALS:
-            raise ParameterError(f"grid intervals n={self.n!r} must be an integer >= {MIN_INTERVALS}")
-        if not np.isfinite(self.L) or self.L <= 0:
+        if isinstance(self.n, bool) or not isinstance(self.n, (int, np.integer)) or not MIN_INTERVALS <= self.n <= MAX_INTERVALS:
+            raise ParameterError(f"grid intervals n={self.n!r} must be an integer in [{MIN_INTERVALS}, {MAX_INTERVALS}]")
+        if not isinstance(self.L, (int, float, np.floating)) or not np.isfinite(self.L) or self.L <= 0:
             raise ParameterError(f"length L={self.L} must be finite and > 0")
         if self.spacing not in SPACINGS:
             raise ParameterError(f"grid spacing={self.spacing!r}; allowed: {', '.join(SPACINGS)}")
-        if not 0.0 <= self.stretch < 1.0:
+        if not isinstance(self.stretch, (int, float, np.floating)) or not 0.0 <= self.stretch < 1.0:
             raise ParameterError(f"grid stretch={self.stretch} must be in [0, 1)")
         s = np.linspace(0.0, 1.0, int(self.n) + 1)
         if self.spacing == "clustered":

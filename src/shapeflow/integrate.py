@@ -22,6 +22,20 @@ from .grid import Grid
 from .model import ParameterError, Params
 
 
+def _real(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ParameterError(f"{name}={value!r} is not a number")
+    return float(value)
+
+
+def _count(name: str, value: object) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or value != value:
+        raise ParameterError(f"{name}={value!r} must be an integer >= 1")
+    if not (math.isfinite(value) and int(value) == value and value >= 1):
+        raise ParameterError(f"{name}={value!r} must be an integer >= 1")
+    return int(value)
+
+
 @dataclass(frozen=True)
 class SolverSettings:
     """Time-integration settings (times in T = gT L^4 / kR_perp).
@@ -44,6 +58,10 @@ class SolverSettings:
     chunk: int = 20
 
     def __post_init__(self) -> None:
+        for name in ("rtol", "atol", "h0", "h_max", "h_min", "max_strain"):
+            object.__setattr__(self, name, _real(name, getattr(self, name)))
+        for name in ("max_steps", "chunk"):
+            object.__setattr__(self, name, _count(name, getattr(self, name)))
         if not (np.isfinite(self.rtol) and 1e-13 <= self.rtol <= 1e-1):
             raise ParameterError(f"rtol={self.rtol} must be in [1e-13, 0.1]")
         if not (np.isfinite(self.atol) and 0.0 < self.atol <= 1.0):
@@ -54,15 +72,11 @@ class SolverSettings:
             raise ParameterError(f"h_max={self.h_max} must be > 0")
         if not (np.isfinite(self.h_min) and 0 < self.h_min < self.h0):
             raise ParameterError(f"h_min={self.h_min} must be in (0, h0={self.h0})")
-        if isinstance(self.max_steps, bool) or int(self.max_steps) != self.max_steps or self.max_steps < 1:
-            raise ParameterError(f"max_steps={self.max_steps} must be an integer >= 1")
         if not (np.isfinite(self.max_strain) and self.max_strain > 0):
             raise ParameterError(f"max_strain={self.max_strain} must be finite and > 0")
-        if isinstance(self.chunk, bool) or int(self.chunk) != self.chunk or self.chunk < 1:
-            raise ParameterError(f"chunk={self.chunk} must be an integer >= 1")
 
-    def as_dict(self) -> dict[str, float]:
-        return {k: float(v) for k, v in asdict(self).items()}
+    def as_dict(self) -> dict[str, object]:
+        return asdict(self)
 
 
 @dataclass

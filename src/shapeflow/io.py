@@ -133,7 +133,7 @@ def grid_of(ds: xr.Dataset) -> Grid:
 def settings_of(ds: xr.Dataset) -> SolverSettings:
     """The :class:`SolverSettings` stored in a run Dataset."""
     values = config_of(ds)["solver"]
-    return SolverSettings(**{k: int(v) if k in ("max_steps", "chunk") else v for k, v in values.items()})
+    return SolverSettings(**values)
 
 
 def checksum(ds: xr.Dataset) -> str:

@@ -26,6 +26,20 @@ def initial_state(grid: Grid, ic: str | np.ndarray | None = None, seed: int = 0,
     return np.asarray(ic, dtype=float)
 
 
+#: Largest in-memory trajectory accepted [bytes] (frames x unknowns x the five stored fields).
+MAX_TRAJECTORY_BYTES = 8e9
+
+
+def check_output_size(n_frames: int, grid: Grid) -> None:
+    """Refuse an output schedule whose trajectory would not fit in memory."""
+    size = 8.0 * n_frames * (grid.n_unknowns + 13 * (grid.n + 1))
+    if size > MAX_TRAJECTORY_BYTES:
+        raise ParameterError(
+            f"n_out={n_frames - 1} at n={grid.n} would need {size / 1e9:.1f} GB; "
+            f"allowed: at most {MAX_TRAJECTORY_BYTES / 1e9:.0f} GB (fewer outputs or a coarser grid)"
+        )
+
+
 def simulate(
     params: Params,
     t_end: float,
@@ -53,6 +67,7 @@ def simulate(
     grid = Grid() if grid is None else grid
     settings = SolverSettings() if settings is None else settings
     t_out = output_times(t_end, n_out, dt_out)
+    check_output_size(t_out.size, grid)
     y = initial_state(grid, y0, seed)
     return _run(params, grid, settings, t_out, y, None, progress, checkpoint, checkpoint_every, should_stop)
 
