@@ -1,8 +1,4 @@
-"""The ``shapeflow`` command line (also ``python -m shapeflow``).
-
-Exit codes: 0 success, 2 refused input (nothing written), 3 solver failure
-(the partial trajectory is written, flagged incomplete).
-"""
+"""The ``shapeflow`` command line (also ``python -m shapeflow``); exit codes in :mod:`.cli_common`."""
 
 from __future__ import annotations
 
@@ -10,13 +6,13 @@ import json
 import math
 import signal
 import sys
-from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
-from . import __version__, cli_reconstruct
+from . import __version__, cli_reconstruct, cli_stability
+from .cli_common import EXIT_SOLVER, fail, refuse_bad_input
 from .model import PRESETS, ParameterError
 
 app = typer.Typer(
@@ -25,32 +21,6 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     add_completion=False,
 )
-
-EXIT_REFUSED = 2
-EXIT_SOLVER = 3
-
-
-def fail(message: str, code: int = EXIT_REFUSED) -> None:
-    """Print ``error: message`` to stderr and exit with ``code``."""
-    typer.echo(f"error: {message}", err=True)
-    raise typer.Exit(code)
-
-
-def refuse_bad_input(func: Callable) -> Callable:
-    """Turn ParameterError/FileFormatError raised by a command into a clean refusal."""
-    import functools
-
-    from .io import FileFormatError
-
-    @functools.wraps(func)
-    def wrapper(*args, **kwargs):
-        try:
-            return func(*args, **kwargs)
-        except (ParameterError, FileFormatError) as exc:
-            fail(str(exc))
-
-    return wrapper
-
 
 def _version(value: bool) -> None:
     if value:
@@ -254,6 +224,7 @@ def demo(
 
 
 cli_reconstruct.register(app)
+app.add_typer(cli_stability.app, name="stability")
 
 
 def main() -> None:

@@ -22,7 +22,7 @@ def reconstruct(
     out: Annotated[Optional[Path], typer.Option(help="Output file (default: rewrite PATH in place, atomically).")] = None,
 ) -> None:
     """Reconstruct the centreline r and directors e_i in physical space and store them in the run file."""
-    from .cli import fail
+    from .cli_common import fail
     from .io import FileFormatError, load, save
     from .model import ParameterError
     from .reconstruct import reconstruct_dataset
