@@ -9,7 +9,7 @@ import xarray as xr
 
 from .dynamics import rhs
 from .initial import pack
-from .io import grid_of, params_of
+from .io import coefficients_of, grid_of
 
 #: Fraction of the run (at its end) over which windowed observables are averaged.
 WINDOW = 0.1
@@ -18,12 +18,14 @@ WINDOW = 0.1
 def kappa_rate(ds: xr.Dataset, t_index: slice | int = slice(None)) -> np.ndarray:
     """d kappa/dt (t, u) [1/(L T)] at the saved times, exact from the right-hand side:
     (Pi2 dPi2/dt + Pi3 dPi3/dt) / kappa, or |dPi_perp/dt| where kappa = 0."""
-    params, grid = params_of(ds), grid_of(ds)
-    coef = params.coefficients(grid.n + 1)
-    h = np.atleast_3d(ds["h"].values[t_index]).reshape(-1, grid.n + 1, 3)
-    Pi = np.atleast_3d(ds["Pi"].values[t_index]).reshape(-1, grid.n + 1, 3)
+    grid = grid_of(ds)
+    frames = np.arange(ds.sizes["t"])[t_index]
+    frames = np.atleast_1d(frames)
+    h = ds["h"].values[frames]
+    Pi = ds["Pi"].values[frames]
     out = np.zeros(Pi.shape[:2])
-    for k in range(Pi.shape[0]):
+    for k, frame in enumerate(frames):
+        coef = coefficients_of(ds, int(frame))
         rate = rhs(pack(h[k], Pi[k], grid), coef, grid.dm, grid.dn).reshape(-1, 6)[:, 4:6]
         p = Pi[k, 1:-1, 1:3]
         kap = np.hypot(p[:, 0], p[:, 1])

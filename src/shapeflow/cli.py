@@ -63,6 +63,24 @@ def _progress_bar(t_end: float, quiet: bool):
     return bar()
 
 
+def _split_activities(activities: dict[str, str | None], profile: list[str]) -> tuple[dict[str, float], dict[str, str]]:
+    """Numbers become parameters, anything else an expression profile; NAME=EXPR adds profiles."""
+    numbers, profiles = {}, {}
+    for name, text in activities.items():
+        if text is None:
+            continue
+        try:
+            numbers[name] = float(text)
+        except ValueError:
+            profiles[name] = text
+    for item in profile:
+        name, sep, text = item.partition("=")
+        if not sep or not text.strip():
+            raise ParameterError(f"--profile {item!r}: expected NAME=EXPR, e.g. alpha='50 + 20*sin(2*pi*t/0.1)'")
+        profiles[name.strip()] = text
+    return numbers, profiles
+
+
 class StopOnSignal:
     """Context manager: SIGINT/SIGTERM set ``reason`` (polled by the integrator) instead of killing."""
 
@@ -90,10 +108,10 @@ class StopOnSignal:
 @refuse_bad_input
 def run(
     preset: Annotated[Optional[str], typer.Option(help=f"Paper regime: {', '.join(PRESETS)}.")] = None,
-    alpha: Annotated[Optional[float], typer.Option(help="Active force alpha [kR_perp/L^2].")] = None,
-    beta: Annotated[Optional[float], typer.Option(help="Polar active torque beta [kR_perp/L].")] = None,
-    delta: Annotated[Optional[float], typer.Option(help="Chiral active torque delta [kR_perp/L].")] = None,
-    eps: Annotated[Optional[float], typer.Option(help="Odd active force eps [kR_perp/L^2].")] = None,
+    alpha: Annotated[Optional[str], typer.Option(help="Active force alpha [kR_perp/L^2]: a number or an expression in u, t.")] = None,
+    beta: Annotated[Optional[str], typer.Option(help="Polar active torque beta [kR_perp/L]: a number or an expression in u, t.")] = None,
+    delta: Annotated[Optional[str], typer.Option(help="Chiral active torque delta [kR_perp/L]: a number or an expression in u, t.")] = None,
+    eps: Annotated[Optional[str], typer.Option(help="Odd active force eps [kR_perp/L^2]: a number or an expression in u, t.")] = None,
     n: Annotated[int, typer.Option(help="Grid intervals N.")] = 100,
     spacing: Annotated[str, typer.Option(help="Grid spacing: uniform or clustered.")] = "uniform",
     rtol: Annotated[float, typer.Option(help="Relative tolerance.")] = 1e-6,
@@ -111,6 +129,10 @@ def run(
     resume: Annotated[
         Optional[Path], typer.Option(help="Continue an interrupted run file (the file defines the run).")
     ] = None,
+    profile: Annotated[
+        Optional[list[str]],
+        typer.Option(help="NAME=EXPR: any stiffness, drag or activity as an expression in u [L] and t [T]; repeatable."),
+    ] = None,
     reconstruct: Annotated[bool, typer.Option(help="Add the rod in space (r, frames) to the file.")] = False,
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
 ) -> None:
@@ -127,7 +149,7 @@ def run(
     from .simulate import simulate
 
     if resume is not None:
-        given = {"preset": preset, "alpha": alpha, "beta": beta, "delta": delta, "eps": eps}
+        given = {"preset": preset, "alpha": alpha, "beta": beta, "delta": delta, "eps": eps, "profile": profile}
         if any(v is not None for v in given.values()):
             raise ParameterError("--resume continues the stored run; do not give --preset or activities with it")
         previous = load(resume)
@@ -135,9 +157,8 @@ def run(
         t_total = float(json.loads(previous.attrs["config_json"])["schedule"]["t_end"])
         start = lambda **hooks: resume_run(previous, **hooks)  # noqa: E731
     else:
-        activities = {"alpha": alpha, "beta": beta, "delta": delta, "eps": eps}
-        kept = {k: v for k, v in activities.items() if v is not None}
-        params = Params.preset(preset, **activities) if preset else Params(**kept)
+        numbers, profiles = _split_activities({"alpha": alpha, "beta": beta, "delta": delta, "eps": eps}, profile or [])
+        params = Params.preset(preset, **numbers) if preset else Params(**numbers)
         grid = Grid(n=n, spacing=spacing)
         settings = SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps)
         if not (math.isfinite(t_end) and t_end > 0):
@@ -146,7 +167,10 @@ def run(
         t_total = t_end
 
         def start(**hooks):
-            return simulate(params, t_end, n_out=n_out, dt_out=dt_out, grid=grid, settings=settings, y0=ic, seed=seed, **hooks)
+            return simulate(
+                params, t_end, n_out=n_out, dt_out=dt_out, grid=grid, settings=settings, y0=ic, seed=seed,
+                profiles=profiles, **hooks,
+            )  # fmt: skip
 
     with _progress_bar(t_total, quiet) as progress, StopOnSignal() as stop:
         try:

@@ -17,6 +17,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from . import rodas
+from .coefficients import CoefficientTable, Profiles
 from .dynamics import rhs
 from .grid import Grid
 from .model import ParameterError, Params
@@ -187,7 +188,12 @@ def _warm_up() -> None:
     y = np.full(grid.n_unknowns, 1e-6)
     f = rhs(y, coef, grid.dm, grid.dn)
     stats = np.zeros(rodas.N_STATS, dtype=np.int64)
-    rodas.advance(y, f, 0.0, 1e-6, 1e-5, coef, grid.dm, grid.dn, 1e-6, 1e-9, math.inf, 1e-14, 100, stats, np.zeros(2))
+    for table in (CoefficientTable(coef), Profiles({"alpha": "1 + t"}).table(Params(), grid, 1.0, n_knots=3)):
+        work = table.at(0.0)
+        rodas.advance(
+            y.copy(), f.copy(), 0.0, 1e-6, 1e-5, work, table.rows, table.knots, table.poly, grid.dm, grid.dn,
+            1e-6, 1e-9, math.inf, 1e-14, 100, stats, np.zeros(2),
+        )  # fmt: skip
 
 
 def _stats(state: StepperState, t: float) -> dict[str, object]:
@@ -213,7 +219,7 @@ def integrate(
     t_out: np.ndarray,
     settings: SolverSettings = SolverSettings(),
     progress: Callable[[float], None] | None = None,
-    coef: np.ndarray | None = None,
+    table: CoefficientTable | None = None,
     resume: tuple[np.ndarray, StepperState] | None = None,
     checkpoint: Callable[[Trajectory], None] | None = None,
     checkpoint_every: float | None = None,
@@ -221,7 +227,8 @@ def integrate(
 ) -> Trajectory:
     """Integrate from y0 at t_out[0] and return the states at all of ``t_out``.
 
-    coef (10, N+1): per-node coefficients (default: from ``params``). resume: frames done
+    table: per-node, possibly time-dependent coefficients (default: uniform, from ``params``;
+    see :mod:`shapeflow.coefficients`). resume: frames done
     (i_out, 6 (N-1)) and the stepper state of an earlier partial run, continued exactly.
     checkpoint(partial trajectory) is called at the first output at or after every multiple of
     ``checkpoint_every`` [T]. should_stop() is polled after each output; a non-None reason
@@ -233,7 +240,7 @@ def integrate(
         raise ParameterError("output times must be a strictly increasing 1-D array of >= 2 values")
     if checkpoint_every is not None and not (np.isfinite(checkpoint_every) and checkpoint_every > 0):
         raise ParameterError(f"checkpoint_every={checkpoint_every} must be finite and > 0")
-    coef = params.coefficients(grid.n + 1) if coef is None else np.ascontiguousarray(coef, dtype=float)
+    table = CoefficientTable(params.coefficients(grid.n + 1)) if table is None else table
     Y = np.full((t_out.size, grid.n_unknowns), np.nan)
     if resume is None:
         y = np.array(y0, dtype=float, copy=True)
@@ -247,8 +254,9 @@ def integrate(
         Y[: state.i_out] = done
         y = Y[state.i_out - 1].copy()
     _warm_up()
-    f = rhs(y, coef, grid.dm, grid.dn)
     t = float(t_out[state.i_out - 1])
+    coef = table.at(t)  # working copy: the stepper rewrites its time-dependent rows
+    f = rhs(y, coef, grid.dm, grid.dn)
     next_checkpoint = None if checkpoint_every is None else (np.floor(t / checkpoint_every) + 1) * checkpoint_every
 
     def partial(status: str, message: str) -> Trajectory:
@@ -258,7 +266,7 @@ def integrate(
     while state.i_out < t_out.size:
         start = time.perf_counter()
         status, t, state.h = rodas.advance(
-            y, f, t, state.h, float(t_out[state.i_out]), coef, grid.dm, grid.dn,
+            y, f, t, state.h, float(t_out[state.i_out]), coef, table.rows, table.knots, table.poly, grid.dm, grid.dn,
             settings.rtol, settings.atol, settings.h_max, settings.h_min, settings.max_steps, state.stats, state.ctrl,
         )  # fmt: skip
         state.wall_s += time.perf_counter() - start

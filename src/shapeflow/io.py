@@ -36,7 +36,8 @@ from .dynamics import node_velocities
 from .grid import Grid
 from .initial import unpack
 from .integrate import SolverSettings, Trajectory
-from .model import Params
+from .coefficients import Profiles
+from .model import COEF_ROWS, ParameterError, Params
 
 SCHEMA_VERSION = 1
 ENGINE = "h5netcdf"
@@ -63,14 +64,23 @@ def _provenance() -> dict[str, str]:
     }
 
 
-def to_dataset(traj: Trajectory, params: Params, grid: Grid, settings: SolverSettings) -> xr.Dataset:
-    """Node fields, velocities and metadata of a (possibly partial) trajectory as a Dataset."""
-    coef = params.coefficients(grid.n + 1)
+def to_dataset(
+    traj: Trajectory, params: Params, grid: Grid, settings: SolverSettings, profiles: Profiles | None = None
+) -> xr.Dataset:
+    """Node fields, velocities and metadata of a (possibly partial) trajectory as a Dataset.
+
+    With ``profiles`` the coefficients vary (see :mod:`shapeflow.coefficients`): each profiled
+    field is stored as a variable ``profile_<name>`` (t, u) and its description in config_json.
+    """
+    profiles = Profiles() if profiles is None else profiles
+    table = profiles.table(params, grid, float(traj.t_out[-1]))
     h, Pi = unpack(traj.Y, grid)
     v = np.empty_like(h)
     Om = np.empty_like(h)
+    coefs = np.empty((traj.t.size,) + table.base.shape)
     for k, y in enumerate(traj.Y):
-        v[k], Om[k] = node_velocities(y, coef, grid)
+        coefs[k] = table.at(float(traj.t[k]))
+        v[k], Om[k] = node_velocities(y, coefs[k], grid)
     dims = ("t", "u", "component")
     ds = xr.Dataset(
         {
@@ -87,11 +97,14 @@ def to_dataset(traj: Trajectory, params: Params, grid: Grid, settings: SolverSet
         },
         coords={"t": ("t", traj.t, {"units": "T"}), "u": ("u", grid.u, {"units": "L"}), "component": [1, 2, 3]},
     )
+    for name in profiles.specs:
+        ds[f"profile_{name}"] = (("t", "u"), coefs[:, COEF_ROWS.index(name)], {"long_name": f"{name}(u, t)"})
     config = {
         "params": params.as_dict(),
         "grid": grid.as_dict(),
         "solver": settings.as_dict(),
         "schedule": {"t_end": float(traj.t_out[-1]), "n_out": int(traj.t_out.size - 1)},
+        "profiles": profiles.describe(),
         "stats": traj.stats,
         "status": traj.status,
         "complete": traj.complete,
@@ -128,6 +141,25 @@ def params_of(ds: xr.Dataset) -> Params:
 def grid_of(ds: xr.Dataset) -> Grid:
     """The :class:`Grid` stored in a run Dataset."""
     return Grid(**config_of(ds)["grid"])
+
+
+def coefficients_of(ds: xr.Dataset, k: int) -> np.ndarray:
+    """Per-node coefficients (10, N+1) at frame k: the stored parameters with the stored
+    profiles (``profile_<name>`` variables) applied."""
+    coef = params_of(ds).coefficients(ds.sizes["u"])
+    for name in config_of(ds).get("profiles", {}):
+        coef[COEF_ROWS.index(name)] = ds[f"profile_{name}"].values[k]
+    return coef
+
+
+def profiles_of(ds: xr.Dataset) -> Profiles:
+    """The stored profiles, rebuilt from their expressions or arrays (callables cannot be)."""
+    specs = {}
+    for name, record in config_of(ds).get("profiles", {}).items():
+        if "callable" in record:
+            raise ParameterError(f"profile {name} was a Python callable ({record['callable']}); it cannot be rebuilt from the file")
+        specs[name] = record.get("expression", np.array(record.get("values", []), float))
+    return Profiles(specs)
 
 
 def settings_of(ds: xr.Dataset) -> SolverSettings:

@@ -29,6 +29,10 @@ C41, C42, C43 = -0.1073529058151375, -9.594562251023355, -20.47028614809616
 C51, C52, C53, C54 = 7.496443313967647, -10.24680431464352, -33.99990352819905, 11.70890893206160
 C61, C62, C63, C64, C65 = 8.083246795921522, -7.981132988064893, -31.52159432874371, 16.31930543123136, -6.058818238834054
 
+# stage times c_i and time-derivative weights d_i (non-autonomous problems)
+C2, C3, C4 = 0.386, 0.21, 0.63
+D1, D2, D3, D4 = 0.25, -0.1043, 0.1035, -0.0362
+
 SAFETY = 0.9
 FAC_MIN = 0.2  # h_new / h >= FAC_MIN
 FAC_MAX = 6.0  # h_new / h <= FAC_MAX
@@ -58,11 +62,34 @@ def _error_norm(k6, y0, y1, rtol, atol):
 
 
 @njit(cache=True, error_model="numpy")
-def advance(y, f0, t, h, t_stop, coef, dm, dn, rtol, atol, h_max, h_min, max_steps, stats, ctrl):
-    """Integrate dy/dt = rhs(y) from t to exactly t_stop, in place.
+def coef_at(t, coef, rows, knots, poly):
+    """Overwrite the time-dependent rows of coef (10, N+1) with their values at t (see
+    :class:`shapeflow.coefficients.CoefficientTable`); no-op when rows is empty."""
+    if rows.shape[0] == 0:
+        return
+    m = knots.shape[0]
+    lo, hi = 0, m - 1
+    while hi - lo > 1:  # bisection for knots[lo] <= t < knots[hi]
+        mid = (lo + hi) // 2
+        if knots[mid] <= t:
+            lo = mid
+        else:
+            hi = mid
+    s = t - knots[lo]
+    for r in range(rows.shape[0]):
+        row = rows[r]
+        for j in range(coef.shape[1]):
+            coef[row, j] = ((poly[lo, 0, r, j] * s + poly[lo, 1, r, j]) * s + poly[lo, 2, r, j]) * s + poly[lo, 3, r, j]
 
-    y, f0: state and rhs(y) at t, (n,), updated. h: proposed step. ctrl (2,): controller
-    memory (last accepted h, its error), kept between calls; ctrl[0] <= 0 means none yet.
+
+@njit(cache=True, error_model="numpy")
+def advance(y, f0, t, h, t_stop, coef, rows, knots, poly, dm, dn, rtol, atol, h_max, h_min, max_steps, stats, ctrl):
+    """Integrate dy/dt = rhs(y; coef(t)) from t to exactly t_stop, in place.
+
+    y, f0: state and rhs at t, (n,), updated. h: proposed step. coef (10, N+1): the
+    coefficients, with rows/knots/poly their time dependence (empty rows: constant; then
+    coef is never written). ctrl (2,): controller memory (last accepted h, its error), kept
+    between calls; ctrl[0] <= 0 means none yet.
     Returns (status, t, h) with h the step proposed for the next call.
     """
     n = y.shape[0]
@@ -80,6 +107,9 @@ def advance(y, f0, t, h, t_stop, coef, dm, dn, rtol, atol, h_max, h_min, max_ste
     tmp = np.empty(6)
     fs = np.empty(n)
     f1 = np.empty(n)
+    ft = np.zeros(n)  # d rhs / dt at fixed y (non-autonomous problems only)
+    fm = np.empty(n)
+    timed = rows.shape[0] > 0
     k1 = np.empty(n)
     k2 = np.empty(n)
     k3 = np.empty(n)
@@ -94,6 +124,16 @@ def advance(y, f0, t, h, t_stop, coef, dm, dn, rtol, atol, h_max, h_min, max_ste
             status = MAX_STEPS
             break
         if need_jac:
+            if timed:
+                dt = 1e-4 * (knots[1] - knots[0])
+                coef_at(t + dt, coef, rows, knots, poly)
+                rhs_into(y, coef, dm, dn, V, ft)
+                coef_at(t - dt, coef, rows, knots, poly)
+                rhs_into(y, coef, dm, dn, V, fm)
+                for j in range(n):
+                    ft[j] = (ft[j] - fm[j]) / (2.0 * dt)
+                stats[S_RHS] += 2
+                coef_at(t, coef, rows, knots, poly)
             jacobian_into(y, coef, dm, dn, V, B, Jl, Jd, Ju)
             Jl *= -1.0  # off-diagonal blocks of A = I / (gamma h) - J
             Ju *= -1.0
@@ -116,29 +156,34 @@ def advance(y, f0, t, h, t_stop, coef, dm, dn, rtol, atol, h_max, h_min, max_ste
         err = np.inf
         if ok:
             # stage 1
-            k1[:] = f0
+            for j in range(n):
+                k1[j] = f0[j] + (h * D1) * ft[j]
             bt_solve(Jl, Dinv, Uc, k1, tmp)
             # stages 2-6: k_i solves A k_i = rhs(y + sum_j a_ij k_j) + sum_j (c_ij / h) k_j
             for j in range(n):
                 ys[j] = y[j] + A21 * k1[j]
+            coef_at(t + C2 * h, coef, rows, knots, poly)
             rhs_into(ys, coef, dm, dn, V, fs)
             for j in range(n):
-                k2[j] = fs[j] + (C21 / h) * k1[j]
+                k2[j] = fs[j] + (C21 / h) * k1[j] + (h * D2) * ft[j]
             bt_solve(Jl, Dinv, Uc, k2, tmp)
             for j in range(n):
                 ys[j] = y[j] + A31 * k1[j] + A32 * k2[j]
+            coef_at(t + C3 * h, coef, rows, knots, poly)
             rhs_into(ys, coef, dm, dn, V, fs)
             for j in range(n):
-                k3[j] = fs[j] + (C31 * k1[j] + C32 * k2[j]) / h
+                k3[j] = fs[j] + (C31 * k1[j] + C32 * k2[j]) / h + (h * D3) * ft[j]
             bt_solve(Jl, Dinv, Uc, k3, tmp)
             for j in range(n):
                 ys[j] = y[j] + A41 * k1[j] + A42 * k2[j] + A43 * k3[j]
+            coef_at(t + C4 * h, coef, rows, knots, poly)
             rhs_into(ys, coef, dm, dn, V, fs)
             for j in range(n):
-                k4[j] = fs[j] + (C41 * k1[j] + C42 * k2[j] + C43 * k3[j]) / h
+                k4[j] = fs[j] + (C41 * k1[j] + C42 * k2[j] + C43 * k3[j]) / h + (h * D4) * ft[j]
             bt_solve(Jl, Dinv, Uc, k4, tmp)
             for j in range(n):
                 ys[j] = y[j] + A51 * k1[j] + A52 * k2[j] + A53 * k3[j] + A54 * k4[j]
+            coef_at(t + h, coef, rows, knots, poly)  # stages 5, 6 and the new solution at t + h
             rhs_into(ys, coef, dm, dn, V, fs)
             for j in range(n):
                 k5[j] = fs[j] + (C51 * k1[j] + C52 * k2[j] + C53 * k3[j] + C54 * k4[j]) / h
@@ -156,6 +201,7 @@ def advance(y, f0, t, h, t_stop, coef, dm, dn, rtol, atol, h_max, h_min, max_ste
             stats[S_SOLVE] += 6
             err = _error_norm(k6, y, ys, rtol, atol)
         if not np.isfinite(err):
+            coef_at(t, coef, rows, knots, poly)
             stats[S_REJECT] += 1
             h *= 0.1
             if h < h_min:
@@ -168,6 +214,7 @@ def advance(y, f0, t, h, t_stop, coef, dm, dn, rtol, atol, h_max, h_min, max_ste
             rhs_into(ys, coef, dm, dn, V, f1)
             stats[S_RHS] += 1
             if not np.all(np.isfinite(f1)):
+                coef_at(t, coef, rows, knots, poly)
                 stats[S_REJECT] += 1
                 h *= 0.1
                 if h < h_min:
@@ -189,6 +236,7 @@ def advance(y, f0, t, h, t_stop, coef, dm, dn, rtol, atol, h_max, h_min, max_ste
             # a step clipped to t_stop says little about the next: keep the planned one
             h = h_try if last else h / fac_new
         else:
+            coef_at(t, coef, rows, knots, poly)
             stats[S_REJECT] += 1
             h = h / fac_new
             if h < h_min:

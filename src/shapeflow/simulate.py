@@ -2,16 +2,17 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 import numpy as np
 import xarray as xr
 
 from . import initial
+from .coefficients import Profiles, Spec
 from .grid import Grid
 from .initial import pack
 from .integrate import INTERRUPTED, SolverFailure, SolverSettings, StepperState, Trajectory, integrate, output_times
-from .io import config_of, grid_of, params_of, settings_of, to_dataset
+from .io import config_of, grid_of, params_of, profiles_of, settings_of, to_dataset
 from .model import ParameterError, Params
 
 
@@ -53,6 +54,7 @@ def simulate(
     checkpoint: Callable[[xr.Dataset], None] | None = None,
     checkpoint_every: float | None = None,
     should_stop: Callable[[], str | None] | None = None,
+    profiles: Profiles | Mapping[str, Spec] | None = None,
 ) -> xr.Dataset:
     """Integrate the shape-space system from t = 0 to ``t_end`` and return the trajectory.
 
@@ -60,7 +62,9 @@ def simulate(
     y0: initial condition ("paper", "random" with ``seed``, or an interior state array
     from :mod:`shapeflow.initial`); outputs at ``n_out`` intervals or spacing ``dt_out``.
     checkpoint(partial Dataset) is called every ``checkpoint_every`` [T] of simulated time;
-    should_stop() -> reason or None is polled after each output.
+    should_stop() -> reason or None is polled after each output. profiles: coefficients that
+    vary along the rod or in time, {field: number | (N+1,) array | f(u, t) | expression}
+    (see :mod:`shapeflow.coefficients`); they override the same fields of ``params``.
     Returns an xarray Dataset (see :mod:`shapeflow.io`). When the run stops early raises
     :class:`SolverFailure` whose ``.dataset`` holds the partial trajectory.
     """
@@ -69,7 +73,8 @@ def simulate(
     t_out = output_times(t_end, n_out, dt_out)
     check_output_size(t_out.size, grid)
     y = initial_state(grid, y0, seed)
-    return _run(params, grid, settings, t_out, y, None, progress, checkpoint, checkpoint_every, should_stop)
+    profiles = profiles if isinstance(profiles, Profiles) else Profiles(dict(profiles or {}))
+    return _run(params, grid, settings, profiles, t_out, y, None, progress, checkpoint, checkpoint_every, should_stop)
 
 
 def resume(
@@ -84,7 +89,7 @@ def resume(
     config = config_of(ds)
     if config["status"] != INTERRUPTED:
         raise ParameterError(f"cannot resume a run whose status is {config['status']!r}; only 'interrupted' runs resume")
-    params, grid, settings = params_of(ds), grid_of(ds), settings_of(ds)
+    params, grid, settings, profiles = params_of(ds), grid_of(ds), settings_of(ds), profiles_of(ds)
     t_out = output_times(config["schedule"]["t_end"], config["schedule"]["n_out"])
     stepper = StepperState.from_dict(config["stepper"])
     h, Pi = ds["h"].values, ds["Pi"].values
@@ -92,22 +97,26 @@ def resume(
     done[-1] = ds["state"].values  # exact, not rebuilt from h = e1 + w
     if done.shape[0] != stepper.i_out or not np.array_equal(ds["t"].values, t_out[: stepper.i_out]):
         raise ParameterError("the run file's frames do not match its stored schedule; it cannot be resumed")
-    return _run(params, grid, settings, t_out, None, (done, stepper), progress, checkpoint, checkpoint_every, should_stop)
+    return _run(params, grid, settings, profiles, t_out, None, (done, stepper), progress, checkpoint, checkpoint_every, should_stop)
 
 
-def _run(params, grid, settings, t_out, y, resume_from, progress, checkpoint, checkpoint_every, should_stop) -> xr.Dataset:
+def _run(params, grid, settings, profiles, t_out, y, resume_from, progress, checkpoint, checkpoint_every, should_stop) -> xr.Dataset:
+    def dataset(traj: Trajectory) -> xr.Dataset:
+        return to_dataset(traj, params, grid, settings, profiles)
+
     def save_partial(partial: Trajectory) -> None:
-        checkpoint(to_dataset(partial, params, grid, settings))
+        checkpoint(dataset(partial))
 
     try:
         traj: Trajectory = integrate(
             params, grid, y, t_out, settings, progress,
+            table=profiles.table(params, grid, float(t_out[-1])),
             resume=resume_from,
             checkpoint=save_partial if checkpoint is not None else None,
             checkpoint_every=checkpoint_every,
             should_stop=should_stop,
         )  # fmt: skip
     except SolverFailure as failure:
-        failure.dataset = to_dataset(failure.trajectory, params, grid, settings)
+        failure.dataset = dataset(failure.trajectory)
         raise
-    return to_dataset(traj, params, grid, settings)
+    return dataset(traj)
