@@ -132,3 +132,16 @@ def test_solver_failure_keeps_the_partial_trajectory_and_says_why():
     assert ds.attrs["complete"] == 0
     assert 1 < ds.sizes["t"] < 51
     assert np.all(np.isfinite(ds["Pi"].values))
+
+
+def test_initial_condition_as_callables_equals_arrays_and_the_paper_default():
+    grid = sf.Grid(40)
+
+    def bump(u):
+        return initial.EPS0 * np.outer(np.sin(2 * np.pi * u), [0.0, 1.0, 1.0])
+
+    from_callables = sf.simulate(sf.Params(alpha=50.0), 0.05, n_out=5, grid=grid, y0=(lambda u: bump(u) + [1.0, 0.0, 0.0], bump))
+    from_arrays = sf.simulate(sf.Params(alpha=50.0), 0.05, n_out=5, grid=grid, y0=(bump(grid.u) + [1.0, 0.0, 0.0], bump(grid.u)))
+    default = sf.simulate(sf.Params(alpha=50.0), 0.05, n_out=5, grid=grid)
+    np.testing.assert_array_equal(from_callables["Pi"].values, from_arrays["Pi"].values)
+    np.testing.assert_array_equal(from_callables["Pi"].values, default["Pi"].values)

@@ -200,6 +200,11 @@ def advance(y, f0, t, h, t_stop, coef, rows, knots, poly, dm, dn, rtol, atol, h_
             stats[S_RHS] += 5
             stats[S_SOLVE] += 6
             err = _error_norm(k6, y, ys, rtol, atol)
+        if np.isfinite(err) and err <= 1.0:
+            rhs_into(ys, coef, dm, dn, V, f1)  # rhs at the new point: next step's first stage
+            stats[S_RHS] += 1
+            if not np.all(np.isfinite(f1)):
+                err = np.inf
         if not np.isfinite(err):
             coef_at(t, coef, rows, knots, poly)
             stats[S_REJECT] += 1
@@ -211,16 +216,6 @@ def advance(y, f0, t, h, t_stop, coef, rows, knots, poly, dm, dn, rtol, atol, h_
         err = max(err, 1e-10)
         fac_new = max(1.0 / FAC_MAX, min(1.0 / FAC_MIN, err**0.25 / SAFETY))
         if err <= 1.0:
-            rhs_into(ys, coef, dm, dn, V, f1)
-            stats[S_RHS] += 1
-            if not np.all(np.isfinite(f1)):
-                coef_at(t, coef, rows, knots, poly)
-                stats[S_REJECT] += 1
-                h *= 0.1
-                if h < h_min:
-                    status = NOT_FINITE
-                    break
-                continue
             t_new = t_stop if last else t + h
             if ctrl[0] > 0.0:
                 fac_gus = (ctrl[0] / h) * (err * err / ctrl[1]) ** 0.25 / SAFETY

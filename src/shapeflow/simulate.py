@@ -16,14 +16,19 @@ from .io import config_of, grid_of, params_of, profiles_of, settings_of, to_data
 from .model import ParameterError, Params
 
 
-def initial_state(grid: Grid, ic: str | np.ndarray | None = None, seed: int = 0, eps0: float = initial.EPS0) -> np.ndarray:
-    """Initial interior state: ``"paper"`` (default), ``"random"`` (seeded), or a state array."""
+def initial_state(
+    grid: Grid, ic: str | np.ndarray | tuple | None = None, seed: int = 0, eps0: float = initial.EPS0
+) -> np.ndarray:
+    """Initial interior state: ``"paper"`` (default), ``"random"`` (seeded), a pair ``(h, Pi)``
+    of node arrays (N+1, 3) or callables u -> (N+1, 3), or an interior state array."""
     if ic is None or (isinstance(ic, str) and ic == "paper"):
         return initial.paper(grid, eps0)
     if isinstance(ic, str) and ic == "random":
         return initial.random(grid, seed=seed, amplitude=eps0)
     if isinstance(ic, str):
-        raise ParameterError(f"initial condition {ic!r}; allowed: 'paper', 'random', or an array")
+        raise ParameterError(f"initial condition {ic!r}; allowed: 'paper', 'random', (h, Pi), or a state array")
+    if isinstance(ic, tuple):
+        return initial.from_fields(*ic, grid)
     return np.asarray(ic, dtype=float)
 
 
@@ -47,7 +52,7 @@ def simulate(
     n_out: int | None = None,
     grid: Grid | None = None,
     settings: SolverSettings | None = None,
-    y0: str | np.ndarray | None = None,
+    y0: str | np.ndarray | tuple | None = None,
     dt_out: float | None = None,
     seed: int = 0,
     progress: Callable[[float], None] | None = None,
@@ -59,8 +64,8 @@ def simulate(
     """Integrate the shape-space system from t = 0 to ``t_end`` and return the trajectory.
 
     params: physical parameters; grid: default ``Grid(100)``; settings: solver settings;
-    y0: initial condition ("paper", "random" with ``seed``, or an interior state array
-    from :mod:`shapeflow.initial`); outputs at ``n_out`` intervals or spacing ``dt_out``.
+    y0: initial condition ("paper", "random" with ``seed``, a pair (h, Pi) of node arrays or
+    callables of u, or an interior state array from :mod:`shapeflow.initial`); outputs at ``n_out`` intervals or spacing ``dt_out``.
     checkpoint(partial Dataset) is called every ``checkpoint_every`` [T] of simulated time;
     should_stop() -> reason or None is polled after each output. profiles: coefficients that
     vary along the rod or in time, {field: number | (N+1,) array | f(u, t) | expression}
