@@ -83,10 +83,21 @@ def summary(ds: xr.Dataset) -> dict[str, object]:
     return out
 
 
+#: Largest body rotation between saved frames [rad] for which the reconstruction is trusted.
+MAX_TURN_PER_FRAME = np.pi / 4
+
+
 def _rigid_motion(ds: xr.Dataset) -> dict[str, object]:
-    """Lab-frame observables from the reconstruction (None when fewer than 3 frames exist)."""
+    """Lab-frame observables from a reconstruction of the last 10% of the run (started there,
+    so that the initial fast transient never enters); None (with a note) when the window has
+    fewer than 3 frames or the rod turns more than MAX_TURN_PER_FRAME between saved frames."""
     from .reconstruct import reconstruction_summary  # reconstruct builds on this module
 
-    if ds.sizes["t"] < 3:
-        return {"com_speed": None, "rotation_rate": None}
-    return reconstruction_summary(ds)
+    none = {"com_speed": None, "rotation_rate": None}
+    last = ds.isel(t=window(ds))
+    if last.sizes["t"] < 3:
+        return none | {"rigid_motion_note": "fewer than 3 frames in the last 10% of the run; save more outputs"}
+    turn = float(np.max(np.linalg.norm(last["Omega"].values[:, 0], axis=-1)) * np.max(np.diff(last["t"].values)))
+    if turn > MAX_TURN_PER_FRAME:
+        return none | {"rigid_motion_note": f"frames too far apart: the rod turns up to {turn:.3g} rad between them; save more outputs"}
+    return reconstruction_summary(last.drop_vars(["r", "frames"], errors="ignore"), window=slice(None))

@@ -213,7 +213,9 @@ def load(path: str | os.PathLike) -> xr.Dataset:
         raise FileFormatError(
             f"{path}: schema version {ds.attrs['schema_version']} is newer than this shapeflow's ({SCHEMA_VERSION})"
         )
-    if ds.attrs.get("sha256") != checksum(ds):
+    if "sha256" not in ds.attrs:
+        raise FileFormatError(f"{path}: no checksum; not a run file written by shapeflow.io.save")
+    if ds.attrs["sha256"] != checksum(ds):
         raise FileFormatError(f"{path}: the data do not match the file's checksum (damaged or edited file)")
     try:
         config_of(ds)

@@ -20,6 +20,7 @@ import matplotlib as mpl
 import numpy as np
 import xarray as xr
 from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
@@ -58,7 +59,9 @@ FORMATS = (".png", ".pdf", ".svg")
 def new_figure(figsize: tuple[float, float] = (4.5, 3.2)) -> Figure:
     """A Figure [inches] with constrained layout on the Agg canvas, in :data:`STYLE`."""
     with mpl.rc_context(STYLE):
-        return Figure(figsize=figsize, layout="constrained")
+        fig = Figure(figsize=figsize, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def _axes(ax: Axes | None, projection: str | None = None) -> Axes:
@@ -68,9 +71,11 @@ def _axes(ax: Axes | None, projection: str | None = None) -> Axes:
         return new_figure().add_subplot(projection=projection)
 
 
-def _title(ds: xr.Dataset) -> str:
+def run_label(ds: xr.Dataset, tex: bool = True) -> str:
+    """The run's nonzero activities, e.g. "alpha=100, beta=5" (as matplotlib mathtext if ``tex``)."""
     names = {"alpha": r"\alpha", "beta": r"\beta", "delta": r"\delta", "eps": r"\epsilon"}
-    active = [rf"${sym}={ds.attrs[f'param_{name}']:g}$" for name, sym in names.items() if ds.attrs[f"param_{name}"] != 0]
+    values = {name: ds.attrs[f"param_{name}"] for name in names}
+    active = [rf"${names[n]}={v:g}$" if tex else f"{n}={v:g}" for n, v in values.items() if v != 0]
     return ", ".join(active) or "passive rod"
 
 
@@ -89,7 +94,7 @@ def kymograph(ds: xr.Dataset, ax: Axes | None = None) -> Axes:
     ax = _axes(ax)
     mesh = ax.pcolormesh(ds["t"], ds["u"], ds["kappa"].T, shading="auto", cmap=CMAP, rasterized=True)
     ax.figure.colorbar(mesh, ax=ax, label=r"$\kappa$ [1/L]")
-    ax.set(xlabel="t [T]", ylabel="u [L]", title=_title(ds))
+    ax.set(xlabel="t [T]", ylabel="u [L]", title=run_label(ds))
     return ax
 
 
@@ -103,7 +108,7 @@ def curvature_profiles(ds: xr.Dataset, ax: Axes | None = None, n_curves: int = 8
     for k in picks:
         ax.plot(ds["u"], ds["kappa"][k], color=cmap(0.9 * norm(t[k])))
     ax.figure.colorbar(mpl.cm.ScalarMappable(norm, mpl.colors.ListedColormap(cmap(np.linspace(0, 0.9, 256)))), ax=ax, label="t [T]")
-    ax.set(xlabel="u [L]", ylabel=r"$\kappa$ [1/L]", title=_title(ds))
+    ax.set(xlabel="u [L]", ylabel=r"$\kappa$ [1/L]", title=run_label(ds))
     return ax
 
 
@@ -113,7 +118,7 @@ def midpoint_traces(ds: xr.Dataset, ax: Axes | None = None) -> Axes:
     mid = midpoint(ds)
     ax.plot(ds["t"], mid["Pi"].sel(component=2), label=r"$\Pi_2$")
     ax.plot(ds["t"], mid["Pi"].sel(component=3), label=r"$\Pi_3$")
-    ax.set(xlabel="t [T]", ylabel=r"midpoint curvature [1/L]", title=_title(ds))
+    ax.set(xlabel="t [T]", ylabel=r"midpoint curvature [1/L]", title=run_label(ds))
     ax.legend(loc="upper right")
     return ax
 
@@ -131,7 +136,7 @@ def midpoint_plane(ds: xr.Dataset, ax: Axes | None = None) -> Axes:
     ax.autoscale_view()
     ax.set_aspect("equal", adjustable="datalim")
     ax.figure.colorbar(lines, ax=ax, label="t [T]")
-    ax.set(xlabel=r"$\Pi_2(L/2)$ [1/L]", ylabel=r"$\Pi_3(L/2)$ [1/L]", title=_title(ds))
+    ax.set(xlabel=r"$\Pi_2(L/2)$ [1/L]", ylabel=r"$\Pi_3(L/2)$ [1/L]", title=run_label(ds))
     return ax
 
 
@@ -180,7 +185,7 @@ def pca_modes(ds: xr.Dataset, ax: Axes | None = None, k: int = 3, component: int
     for n in range(p.modes.shape[0]):
         ax.plot(p.u, p.modes[n], label=rf"mode {n + 1} ({100 * p.explained[n]:.1f}%)")
     ax.axhline(0.0, color="0.6", lw=0.6)
-    ax.set(xlabel="u [L]", ylabel=rf"$\Pi_{component}$ PCA mode", title=_title(ds))
+    ax.set(xlabel="u [L]", ylabel=rf"$\Pi_{component}$ PCA mode", title=run_label(ds))
     ax.legend(loc="best")
     return ax
 
@@ -206,7 +211,7 @@ def pca_projection(ds: xr.Dataset, ax: Axes | None = None, k: int = 2, component
         art = ax.scatter(*a.T, c=p.t, cmap="plasma", norm=norm, s=2, depthshade=False)
         ax.set(xlabel=labels[0], ylabel=labels[1], zlabel=labels[2])
     ax.figure.colorbar(art, ax=ax, label="t [T]", shrink=0.7)
-    ax.set_title(rf"{_title(ds)}: $\Pi_{component}$ on {k} PCA modes")
+    ax.set_title(rf"{run_label(ds)}: $\Pi_{component}$ on {k} PCA modes")
     return ax
 
 
@@ -270,7 +275,7 @@ def set_cube(ax: Axes, centre: np.ndarray, half_width: float) -> None:
     ax.set_box_aspect((1.0, 1.0, 1.0))
 
 
-def _bounding_cube(points: np.ndarray, pad: float = 0.1) -> tuple[np.ndarray, float]:
+def bounding_cube(points: np.ndarray, pad: float = 0.1) -> tuple[np.ndarray, float]:
     """Centre (3,) and half width [L] of a cube holding ``points`` (..., 3), padded by ``pad`` L."""
     flat = points.reshape(-1, 3)
     lo, hi = flat.min(axis=0), flat.max(axis=0)
@@ -286,8 +291,11 @@ def curvature_colorbar(ax: Axes, norm: Normalize) -> None:
     ax.figure.colorbar(mpl.cm.ScalarMappable(norm, CMAP), ax=ax, label=r"$\kappa$ [1/L]", shrink=0.6, pad=0.08)
 
 
-def _label_3d(ax: Axes) -> None:
+def label_axes_3d(ax: Axes) -> None:
+    """Axis labels [L] and compact ticks of 3D axes."""
     ax.set(xlabel="x [L]", ylabel="y [L]", zlabel="z [L]")
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(mpl.ticker.MaxNLocator(4))
     ax.tick_params(labelsize=7, pad=0)
 
 
@@ -312,11 +320,11 @@ def rod_snapshots(ds: xr.Dataset, ax: Axes | None = None, n: int = 4, indices: n
     ax.plot(*com[shown].T, color="0.35", lw=0.9, ls="--", label="centre of mass")
     for k in indices:
         draw_rod(ax, *rod_arrays(ds, int(k)), ds["kappa"].values[k], norm)
-    set_cube(ax, *_bounding_cube(ds["r"].values[indices]))
-    _label_3d(ax)
+    set_cube(ax, *bounding_cube(ds["r"].values[indices]))
+    label_axes_3d(ax)
     curvature_colorbar(ax, norm)
     t = ds["t"].values[indices]
-    ax.set_title(f"{_title(ds)}: t = {t[0]:.3g} ... {t[-1]:.3g} T")
+    ax.set_title(f"{run_label(ds)}: t = {t[0]:.3g} ... {t[-1]:.3g} T")
     ax.legend(loc="upper left")
     return ax
 
@@ -349,7 +357,7 @@ def cycle_snapshots(ds: xr.Dataset, fig: Figure | None = None, n: int = 6, perio
     indices = np.searchsorted(t, t[-1] - period + period * np.arange(n) / n)
     com = reconstruct.centre_of_mass(ds).values
     rel = ds["r"].values[indices] - com[indices, None]
-    half = _bounding_cube(rel, pad=0.05)[1]
+    half = bounding_cube(rel, pad=0.05)[1]
     norm = curvature_norm(ds)
     axes = [fig.add_subplot(1, n, j + 1, projection="3d") for j in range(n)]
     plane = np.array([[-half, -half], [half, half]])
@@ -361,7 +369,7 @@ def cycle_snapshots(ds: xr.Dataset, fig: Figure | None = None, n: int = 6, perio
         set_cube(ax, np.zeros(3), half)
         ax.set_axis_off()
         ax.set_title(f"t = {(t[k] - t[indices[0]]) / period:.2f} P", fontsize=8)
-    fig.suptitle(f"{_title(ds)}: one cycle, period P = {period:.4g} T", fontsize=9)
+    fig.suptitle(f"{run_label(ds)}: one cycle, period P = {period:.4g} T", fontsize=9)
     fig.colorbar(mpl.cm.ScalarMappable(norm, CMAP), ax=axes, label=r"$\kappa$ [1/L]", shrink=0.6)
     return fig
 

@@ -287,13 +287,14 @@ def displacement_per_period(ds: xr.Dataset, period: float) -> np.ndarray:
     return X(t[-1]) - X(t[-1] - period)
 
 
-def reconstruction_summary(ds: xr.Dataset) -> dict[str, object]:
-    """Rigid-motion observables over the last 10% of the run (reconstructing with "magnus4"
-    if ``ds`` has no ``r``): ``com_speed`` [L/T] and ``com_velocity``, ``rotation_rate`` [1/T]
-    and ``angular_velocity`` (lab) of the best rigid fit, and the final ``end_to_end_distance`` [L]."""
+def reconstruction_summary(ds: xr.Dataset, window: slice | None = None) -> dict[str, object]:
+    """Rigid-motion observables over the saved times ``window`` (default: the last 10% of the
+    run), reconstructing with "magnus4" if ``ds`` has no ``r``: ``com_speed`` [L/T] and
+    ``com_velocity``, ``rotation_rate`` [1/T] and ``angular_velocity`` (lab) of the best rigid
+    fit, and the final ``end_to_end_distance`` [L]."""
     if "r" not in ds:
         ds = reconstruct_dataset(ds)
-    motion = rigid_motion(ds)
+    motion = rigid_motion(ds, window)
     return {
         "com_speed": float(np.linalg.norm(motion.velocity)),
         "com_velocity": motion.velocity.tolist(),
