@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
-import numpy as np
-import pytest
+import os
 
-import shapeflow as sf
+# Dense LAPACK with several threads on a small shared machine is far slower than one thread.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import shapeflow as sf  # noqa: E402
 
 
 @pytest.fixture(autouse=True)

@@ -29,6 +29,7 @@ exact derivative.
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse
 from numba import njit
 
 from .grid import Grid
@@ -348,6 +349,18 @@ def blocks_to_dense(lower: np.ndarray, diag: np.ndarray, upper: np.ndarray) -> n
         if i < n - 1:
             J[6 * i : 6 * i + 6, 6 * i + 6 : 6 * i + 12] = upper[i]
     return J
+
+
+def blocks_to_sparse(lower: np.ndarray, diag: np.ndarray, upper: np.ndarray) -> scipy.sparse.csc_matrix:
+    """Assemble block diagonals (n, 6, 6) into a sparse CSC (6n, 6n) matrix."""
+    n = diag.shape[0]
+    block_rows = np.concatenate([np.arange(n), np.arange(1, n), np.arange(n - 1)])
+    block_cols = np.concatenate([np.arange(n), np.arange(n - 1), np.arange(1, n)])
+    data = np.concatenate([diag, lower[1:], upper[:-1]])
+    i6 = np.arange(6)
+    rows = np.broadcast_to(6 * block_rows[:, None, None] + i6[None, :, None], data.shape)
+    cols = np.broadcast_to(6 * block_cols[:, None, None] + i6[None, None, :], data.shape)
+    return scipy.sparse.csc_matrix((data.ravel(), (rows.ravel(), cols.ravel())), shape=(6 * n, 6 * n))
 
 
 def jacobian_sparsity(n_interior: int) -> np.ndarray:

@@ -712,17 +712,8 @@ def full_model_jacobian(params: Params, grid: Grid) -> scipy.sparse.csc_matrix:
     """Sparse Jacobian (6 (N-1), 6 (N-1)) of the discretised full model at the straight rod, from the
     solver's own analytic block-tridiagonal Jacobian (:func:`shapeflow.dynamics.jacobian_blocks`,
     which :func:`shapeflow.dynamics.jacobian_dense` assembles densely)."""
-    lower, diag, upper = dynamics.jacobian_blocks(
-        dynamics.straight_state(grid), params.coefficients(grid.n + 1), grid.dm, grid.dn
-    )
-    n = diag.shape[0]
-    block_rows = np.concatenate([np.arange(n), np.arange(1, n), np.arange(n - 1)])
-    block_cols = np.concatenate([np.arange(n), np.arange(n - 1), np.arange(1, n)])
-    data = np.concatenate([diag, lower[1:], upper[:-1]])
-    i6 = np.arange(6)
-    rows = np.broadcast_to(6 * block_rows[:, None, None] + i6[None, :, None], data.shape)
-    cols = np.broadcast_to(6 * block_cols[:, None, None] + i6[None, None, :], data.shape)
-    return scipy.sparse.csc_matrix((data.ravel(), (rows.ravel(), cols.ravel())), shape=(6 * n, 6 * n))
+    blocks = dynamics.jacobian_blocks(dynamics.straight_state(grid), params.coefficients(grid.n + 1), grid.dm, grid.dn)
+    return dynamics.blocks_to_sparse(*blocks)
 
 
 def full_model_slow_eigenvalues(params: Params, grid: Grid, k: int = 8, sigma: float = 0.0) -> np.ndarray:
