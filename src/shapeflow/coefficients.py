@@ -72,7 +72,7 @@ class Expression:
         try:
             tree = ast.parse(text.strip(), mode="eval")
         except SyntaxError as exc:
-            col = max((exc.offset or 1) - 1, 0)
+            col = exc.offset - 1 if exc.offset else len(text.strip())  # offset 0: the end of the text
             raise ExpressionError(f"malformed expression ({exc.msg})\n  {text.strip()}\n  {' ' * col}^") from None
         expr = cls(text.strip(), tree)
         expr._check(tree.body)
@@ -105,8 +105,23 @@ class Expression:
     def __call__(self, u: np.ndarray, t: float, L: float = 1.0) -> np.ndarray:
         env = {"u": np.asarray(u, float), "t": float(t), "L": float(L), "pi": np.pi}
         with np.errstate(all="ignore"):
-            value = self._eval(self.tree.body, env)
-        return np.broadcast_to(np.asarray(value, float), np.shape(u)).copy()
+            value = np.broadcast_to(np.asarray(self._eval(self.tree.body, env), float), np.shape(u)).copy()
+            if not np.all(np.isfinite(value)):
+                raise self._not_finite(env)
+        return value
+
+    def _not_finite(self, env: dict) -> ExpressionError:
+        """Point at the innermost operation or call whose value is not finite although its
+        operands are (the last such in breadth-first order)."""
+        nodes = [n for n in ast.walk(self.tree.body) if isinstance(n, (ast.BinOp, ast.UnaryOp, ast.Call))]
+        values = [np.broadcast_to(self._eval(n, env), np.shape(env["u"])) for n in nodes]
+        bad_nodes = [k for k, v in enumerate(values) if not np.all(np.isfinite(v))]
+        if not bad_nodes:  # a non-finite constant or name
+            return _point(self.text, None, f"expression is not finite at t={env['t']:.4g}")
+        i = bad_nodes[-1]
+        bad = np.flatnonzero(~np.isfinite(values[i]))[0]
+        u = np.broadcast_to(env["u"], values[i].shape).ravel()[bad]
+        return _point(self.text, nodes[i], f"expression is not finite at u={u:.4g}, t={env['t']:.4g}")
 
     def _eval(self, node: ast.AST, env: dict) -> np.ndarray | float:
         if isinstance(node, ast.Constant):
