@@ -25,7 +25,8 @@ from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-from . import reconstruct
+from . import attractors, reconstruct
+from .model import ParameterError
 
 #: Colour map of the scalar curvature, in every figure, movie and the viewer.
 CMAP = "viridis"
@@ -36,9 +37,6 @@ TUBE_SIDES = 16
 
 #: Default length of centre-of-mass path covered by the snapshots of :func:`rod_snapshots` [L].
 SNAPSHOT_SPAN = 3.0
-
-#: Relative peak-to-peak variation below which the midpoint curvature counts as constant.
-OSCILLATION_FLOOR = 1e-6
 
 #: Style of every figure of the package (publication sizes: 8-9 pt text).
 STYLE = {
@@ -56,9 +54,14 @@ STYLE = {
 FORMATS = (".png", ".pdf", ".svg")
 
 
+def style():
+    """Context manager: draw in :data:`STYLE` (text sizes are read when artists are made)."""
+    return mpl.rc_context(STYLE)
+
+
 def new_figure(figsize: tuple[float, float] = (4.5, 3.2)) -> Figure:
     """A Figure [inches] with constrained layout on the Agg canvas, in :data:`STYLE`."""
-    with mpl.rc_context(STYLE):
+    with style():
         fig = Figure(figsize=figsize, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
@@ -67,7 +70,7 @@ def new_figure(figsize: tuple[float, float] = (4.5, 3.2)) -> Figure:
 def _axes(ax: Axes | None, projection: str | None = None) -> Axes:
     if ax is not None:
         return ax
-    with mpl.rc_context(STYLE):
+    with style():
         return new_figure().add_subplot(projection=projection)
 
 
@@ -98,17 +101,26 @@ def kymograph(ds: xr.Dataset, ax: Axes | None = None) -> Axes:
     return ax
 
 
+def evolution_indices(ds: xr.Dataset, n: int = 8) -> np.ndarray:
+    """Up to n saved-time indices that show how the shape forms: the first times at which the
+    total curvature int kappa du reaches n evenly spaced levels between its first and largest
+    values (so a quick transient gets as many curves as a slow one), and the last time."""
+    total = np.trapezoid(ds["kappa"].values, ds["u"].values, axis=1)
+    levels = np.linspace(total[0], total.max(), n - 1)
+    first = [int(np.argmax(total >= level)) for level in levels]
+    return np.unique(np.append(first, ds.sizes["t"] - 1))
+
+
 def curvature_profiles(ds: xr.Dataset, ax: Axes | None = None, n_curves: int = 8) -> Axes:
-    """kappa(u) at ``n_curves`` evenly spaced saved times, coloured by time (paper Figs. 2d, 2h)."""
+    """kappa(u) at the :func:`evolution_indices` of the run, in time order from dark to light,
+    each labelled with its time (paper Figs. 2d, 2h)."""
     ax = _axes(ax)
-    picks = np.unique(np.linspace(0, ds.sizes["t"] - 1, n_curves).astype(int))
-    t = ds["t"].values
-    norm = Normalize(t[picks[0]], t[picks[-1]] if picks.size > 1 else t[picks[0]] + 1.0)
-    cmap = mpl.colormaps["plasma"]
-    for k in picks:
-        ax.plot(ds["u"], ds["kappa"][k], color=cmap(0.9 * norm(t[k])))
-    ax.figure.colorbar(mpl.cm.ScalarMappable(norm, mpl.colors.ListedColormap(cmap(np.linspace(0, 0.9, 256)))), ax=ax, label="t [T]")
+    picks = evolution_indices(ds, n_curves)
+    colours = mpl.colormaps["plasma"](np.linspace(0.0, 0.85, picks.size))
+    for colour, k in zip(colours, picks):
+        ax.plot(ds["u"], ds["kappa"][k], color=colour, label=f"{float(ds['t'][k]):.3g}")
     ax.set(xlabel="u [L]", ylabel=r"$\kappa$ [1/L]", title=run_label(ds))
+    ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), title="t [T]")
     return ax
 
 
@@ -145,73 +157,56 @@ def midpoint_plane(ds: xr.Dataset, ax: Axes | None = None) -> Axes:
 # ----------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class PCA:
-    """Principal components of one curvature component Pi_c(u, t) over the saved times t >= t_min.
-
-    modes (k, N+1): orthonormal vectors over the nodes (Euclidean, as for the paper's uniform
-    grid); amplitudes (n_t, k) [1/L]: projections of Pi_c - mean on the modes; mean (N+1,) [1/L]: the time
-    average; explained (k,): fraction of the variance each mode carries; t (n_t,) [T].
-    """
-
-    modes: np.ndarray
-    amplitudes: np.ndarray
-    mean: np.ndarray
-    explained: np.ndarray
-    t: np.ndarray
-    u: np.ndarray
-    component: int
-
-
-def pca(ds: xr.Dataset, k: int = 3, component: int = 2, t_min: float | None = None) -> PCA:
-    """PCA (SVD) of Pi_component(u, t) over t >= t_min (default: the second half of the run,
-    past the transient); mode signs fixed so that each mode's largest entry is positive."""
+def principal_components(ds: xr.Dataset, k: int, components: tuple[int, ...] = (2,)) -> xr.Dataset:
+    """:func:`shapeflow.attractors.pca` of Pi_components over the second half of the run (past
+    the transient): mode_shape (mode, u, component), amplitude (t, mode), variance_fraction."""
     t = ds["t"].values
-    t_min = 0.5 * (t[0] + t[-1]) if t_min is None else t_min
-    sel = ds.isel(t=np.flatnonzero(t >= t_min))
-    X = sel["Pi"].sel(component=component).transpose("t", "u").values
-    mean = X.mean(axis=0)
-    _, s, vt = np.linalg.svd(X - mean, full_matrices=False)
-    k = min(k, vt.shape[0])
-    modes = vt[:k] * np.sign(vt[np.arange(k), np.argmax(np.abs(vt[:k]), axis=1)])[:, None]
-    explained = s[:k] ** 2 / max(float(np.sum(s**2)), np.finfo(float).tiny)
-    return PCA(modes, (X - mean) @ modes.T, mean, explained, sel["t"].values, ds["u"].values, component)
+    start = int(np.searchsorted(t, 0.5 * (t[0] + t[-1])))
+    return attractors.pca(ds, components=components, n_modes=min(k, ds.sizes["t"] - start), t_index=slice(start, None))
 
 
-def pca_modes(ds: xr.Dataset, ax: Axes | None = None, k: int = 3, component: int = 2) -> Axes:
-    """The k leading PCA modes of Pi_component against u, with their variance share (paper Fig. 3c)."""
+def _pi_label(components: tuple[int, ...]) -> str:
+    return ", ".join(rf"$\Pi_{c}$" for c in components)
+
+
+def pca_modes(ds: xr.Dataset, ax: Axes | None = None, k: int = 3, components: tuple[int, ...] = (2,)) -> Axes:
+    """The k leading PCA modes of Pi_components against u, with their variance shares (paper Fig. 3c)."""
     ax = _axes(ax)
-    p = pca(ds, k, component)
-    for n in range(p.modes.shape[0]):
-        ax.plot(p.u, p.modes[n], label=rf"mode {n + 1} ({100 * p.explained[n]:.1f}%)")
+    p = principal_components(ds, k, components)
+    styles = ("-", "--", ":")
+    for n in range(p.sizes["mode"]):
+        share = 100 * float(p["variance_fraction"][n])
+        for j, c in enumerate(components):
+            ax.plot(
+                p["u"], p["mode_shape"][n, :, j], styles[j % 3], color=f"C{n}", label=rf"mode {n + 1} ({share:.1f}%), $\Pi_{c}$"
+            )
     ax.axhline(0.0, color="0.6", lw=0.6)
-    ax.set(xlabel="u [L]", ylabel=rf"$\Pi_{component}$ PCA mode", title=run_label(ds))
+    ax.set(xlabel="u [L]", ylabel=r"PCA mode [L$^{-1/2}$]", title=f"{run_label(ds)}: PCA of {_pi_label(components)}")
     ax.legend(loc="best")
     return ax
 
 
-def pca_projection(ds: xr.Dataset, ax: Axes | None = None, k: int = 2, component: int = 2) -> Axes:
+def pca_projection(ds: xr.Dataset, ax: Axes | None = None, k: int = 2, components: tuple[int, ...] = (2,)) -> Axes:
     """The trajectory projected on the k = 2 (a line, coloured by time; paper Fig. 3f) or k = 3
-    (a scatter in 3D axes; paper Fig. 4d) leading PCA modes of Pi_component."""
+    (a scatter in 3D axes; paper Fig. 4d) leading PCA modes of Pi_components."""
     if k not in (2, 3):
-        raise ValueError(f"k={k}: the projection is drawn on 2 or 3 modes")
+        raise ParameterError(f"k={k}: the projection is drawn on 2 or 3 modes")
     ax = _axes(ax, "3d" if k == 3 else None)
-    p = pca(ds, k, component)
-    a = p.amplitudes
-    norm = Normalize(p.t[0], p.t[-1])
-    labels = [rf"$a_{n + 1}$" for n in range(k)]
+    p = principal_components(ds, k, components)
+    a, t = p["amplitude"].values, p["t"].values
+    norm = Normalize(t[0], t[-1])
+    labels = [rf"$a_{n + 1}$ [L$^{{-1/2}}$]" for n in range(k)]
     if k == 2:
-        segments = np.stack([a[:-1, :2], a[1:, :2]], axis=1)
-        art = mpl.collections.LineCollection(segments, cmap="plasma", norm=norm, linewidths=0.9)
-        art.set_array(p.t[:-1])
+        art = mpl.collections.LineCollection(np.stack([a[:-1, :2], a[1:, :2]], axis=1), cmap="plasma", norm=norm, linewidths=0.9)
+        art.set_array(t[:-1])
         ax.add_collection(art)
         ax.autoscale_view()
         ax.set(xlabel=labels[0], ylabel=labels[1])
     else:
-        art = ax.scatter(*a.T, c=p.t, cmap="plasma", norm=norm, s=2, depthshade=False)
+        art = ax.scatter(*a.T, c=t, cmap="plasma", norm=norm, s=2, depthshade=False)
         ax.set(xlabel=labels[0], ylabel=labels[1], zlabel=labels[2])
     ax.figure.colorbar(art, ax=ax, label="t [T]", shrink=0.7)
-    ax.set_title(rf"{run_label(ds)}: $\Pi_{component}$ on {k} PCA modes")
+    ax.set_title(f"{run_label(ds)}: {_pi_label(components)} on {k} PCA modes")
     return ax
 
 
@@ -329,48 +324,52 @@ def rod_snapshots(ds: xr.Dataset, ax: Axes | None = None, n: int = 4, indices: n
     return ax
 
 
-def period_estimate(ds: xr.Dataset, t_min: float | None = None) -> float:
-    """Oscillation period [T] from the mean spacing of upward crossings of its time mean by
-    the midpoint's Pi2 over t >= t_min (default: second half of the run); NaN without two
-    crossings or when Pi2 is constant to :data:`OSCILLATION_FLOOR` (a fixed point)."""
-    t = ds["t"].values
-    t_min = 0.5 * (t[0] + t[-1]) if t_min is None else t_min
-    keep = t >= t_min
-    raw = midpoint(ds)["Pi"].sel(component=2).values[keep]
-    x, t = raw - raw.mean(), t[keep]
-    up = np.flatnonzero((x[:-1] < 0) & (x[1:] >= 0))
-    if up.size < 2 or np.ptp(x) <= OSCILLATION_FLOOR * max(1.0, float(np.max(np.abs(raw)))):
-        return float("nan")
-    crossings = t[up] - x[up] * (t[up + 1] - t[up]) / (x[up + 1] - x[up])
-    return float(np.mean(np.diff(crossings)))
-
-
-def cycle_snapshots(ds: xr.Dataset, fig: Figure | None = None, n: int = 6, period: float | None = None) -> Figure:
-    """n snapshots over the last period of the run (default :func:`period_estimate`), each seen
-    from its centre of mass with the same camera and a grey guide plane (paper Fig. 3e)."""
+def snapshot_row(
+    ds: xr.Dataset, indices: np.ndarray, fig: Figure | None = None, label: Callable[[float], str] | None = None
+) -> Figure:
+    """The rod at saved-time ``indices``, one 3D panel each, seen from its centre of mass with
+    the same camera and a grey guide plane below; ``label(t)`` titles each panel."""
     ds = with_rod(ds)
-    fig = fig if fig is not None else new_figure((1.9 * n, 2.6))
-    period = period_estimate(ds) if period is None else period
+    indices = np.asarray(indices, dtype=int)
+    fig = fig if fig is not None else new_figure((1.9 * indices.size, 2.6))
     t = ds["t"].values
-    if not np.isfinite(period) or period > t[-1] - t[0]:
-        raise ValueError("no oscillation period found in the run: give period= or a longer run")
-    indices = np.searchsorted(t, t[-1] - period + period * np.arange(n) / n)
+    label = label or (lambda time: f"t = {time:.4g} T")
     com = reconstruct.centre_of_mass(ds).values
     rel = ds["r"].values[indices] - com[indices, None]
     half = bounding_cube(rel, pad=0.05)[1]
     norm = curvature_norm(ds)
-    axes = [fig.add_subplot(1, n, j + 1, projection="3d") for j in range(n)]
-    plane = np.array([[-half, -half], [half, half]])
+    axes = [fig.add_subplot(1, indices.size, j + 1, projection="3d") for j in range(indices.size)]
+    X, Y = np.meshgrid([-half, half], [-half, half])
     for ax, k, shape in zip(axes, indices, rel):
-        X, Y = np.meshgrid(*plane.T)
         ax.plot_surface(X, Y, np.full_like(X, -half), color="0.85", alpha=0.5, shade=False)
-        r, e2, e3 = rod_arrays(ds, int(k))
+        _, e2, e3 = rod_arrays(ds, int(k))
         draw_rod(ax, shape, e2, e3, ds["kappa"].values[k], norm)
         set_cube(ax, np.zeros(3), half)
         ax.set_axis_off()
-        ax.set_title(f"t = {(t[k] - t[indices[0]]) / period:.2f} P", fontsize=8)
-    fig.suptitle(f"{run_label(ds)}: one cycle, period P = {period:.4g} T", fontsize=9)
+        ax.set_title(label(t[k]), fontsize=8)
     fig.colorbar(mpl.cm.ScalarMappable(norm, CMAP), ax=axes, label=r"$\kappa$ [1/L]", shrink=0.6)
+    return fig
+
+
+def oscillation_period(ds: xr.Dataset) -> float:
+    """The period [T] of a full cycle of the frame components Pi2, Pi3 (the shape's period when
+    the frame drifts quasi-periodically), from :func:`shapeflow.attractors.classify`."""
+    found = attractors.classify(ds).period
+    if found is None:
+        raise ParameterError("no oscillation period found in the run: give period= or a longer run")
+    return found.frame_period if found.frame_period is not None else found.period
+
+
+def cycle_snapshots(ds: xr.Dataset, fig: Figure | None = None, n: int = 6, period: float | None = None) -> Figure:
+    """n snapshots over the last period of the run (default :func:`oscillation_period`) (paper Fig. 3e)."""
+    period = oscillation_period(ds) if period is None else period
+    t = ds["t"].values
+    if not 0 < period <= t[-1] - t[0]:
+        raise ParameterError(f"period={period} must be in (0, {t[-1] - t[0]}] (the run's duration)")
+    start = t[-1] - period
+    indices = np.searchsorted(t, start + period * np.arange(n) / n)
+    fig = snapshot_row(ds, indices, fig, lambda time: f"t = {(time - start) / period:.2f} P")
+    fig.suptitle(f"{run_label(ds)}: one cycle, period P = {period:.4g} T", fontsize=9)
     return fig
 
 
@@ -412,7 +411,7 @@ KINDS: dict[str, Kind] = {
     "profiles": Kind(_in_axes(curvature_profiles), (4.5, 3.2), "curvature profiles kappa(u) over time"),
     "midpoint": Kind(_in_axes(midpoint_traces), (4.5, 3.2), "midpoint Pi2, Pi3 against t"),
     "midpoint-plane": Kind(_in_axes(midpoint_plane), (4.0, 3.6), "midpoint path in the (Pi2, Pi3) plane"),
-    "pca-modes": Kind(_in_axes(pca_modes), (4.5, 3.2), "leading PCA modes of Pi2"),
+    "pca-modes": Kind(_in_axes(pca_modes), (4.5, 3.2), "the 3 leading PCA modes of Pi2"),
     "pca-2d": Kind(_in_axes(pca_projection, k=2), (4.2, 3.6), "trajectory on the 2 leading PCA modes"),
     "pca-3d": Kind(_in_axes(pca_projection, "3d", k=3), (4.8, 4.2), "trajectory on the 3 leading PCA modes"),
     "rod-3d": Kind(_in_axes(rod_snapshots, "3d"), (5.0, 4.6), "3D snapshots of the rod with its centre-of-mass path"),
@@ -424,10 +423,10 @@ KINDS: dict[str, Kind] = {
 def figure(ds: xr.Dataset, kind: str) -> Figure:
     """The figure ``kind`` (a key of :data:`KINDS`) of the run ``ds``."""
     if kind not in KINDS:
-        raise ValueError(f"unknown plot kind {kind!r}; allowed: {', '.join(KINDS)}")
+        raise ParameterError(f"unknown plot kind {kind!r}; allowed: {', '.join(KINDS)}")
     spec = KINDS[kind]
-    fig = new_figure(spec.figsize)
-    with mpl.rc_context(STYLE):
+    with style():
+        fig = new_figure(spec.figsize)
         spec.draw(ds, fig)
     return fig
 
@@ -436,8 +435,8 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = 200) -> Path:
     """Write ``fig`` to ``path`` (.png at ``dpi``, or vector .pdf / .svg), creating its folder."""
     path = Path(path)
     if path.suffix.lower() not in FORMATS:
-        raise ValueError(f"figure file {path.name!r}: the suffix must be one of {', '.join(FORMATS)}")
+        raise ParameterError(f"figure file {path.name!r}: the suffix must be one of {', '.join(FORMATS)}")
     path.parent.mkdir(parents=True, exist_ok=True)
-    with mpl.rc_context(STYLE):
+    with style():
         fig.savefig(path, dpi=dpi)
     return path

@@ -71,7 +71,8 @@ def _check_size(size: int, name: str = "size") -> int:
     return int(size)
 
 
-def _check_count(k: int, upper: int, name: str = "k") -> int:
+def check_count(k: int, upper: int, name: str = "k") -> int:
+    """``k`` as an int if it is an integer in [1, upper], else a ParameterError naming ``name``."""
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= upper:
         raise ParameterError(f"parameter {name}={k!r} must be an integer in [1, {upper}]")
     return int(k)
@@ -170,7 +171,7 @@ def operator_matrices(
     return A[keep, keep], b.mass[keep, keep]
 
 
-def _sort(zeta: np.ndarray) -> np.ndarray:
+def leading_order(zeta: np.ndarray) -> np.ndarray:
     """Indices putting eigenvalues in decreasing real part, each conjugate pair with its positive
     imaginary part first (the pair's real parts may differ by round-off)."""
     order = np.argsort(-zeta.real, kind="stable")
@@ -193,7 +194,7 @@ def spectrum(mu: complex, nu: complex, size: int = DEFAULT_SIZE, parity: str | N
     """
     A, M = operator_matrices(mu, nu, size, parity)
     zeta = scipy.linalg.eigvals(A, M, overwrite_a=True, check_finite=False)
-    return zeta[_sort(zeta)]
+    return zeta[leading_order(zeta)]
 
 
 @dataclass(frozen=True)
@@ -213,9 +214,9 @@ def modes(mu: complex, nu: complex, size: int = DEFAULT_SIZE, k: int | None = No
     """The k leading eigenpairs of L (all when k is None); eigenfunctions normalised to
     (Pi_n, Pi_n) = 1 with their largest Galerkin coefficient real and positive."""
     A, M = operator_matrices(mu, nu, size)
-    k = size if k is None else _check_count(k, size)
+    k = size if k is None else check_count(k, size)
     zeta, c = scipy.linalg.eig(A, M, check_finite=False)
-    order = _sort(zeta)[:k]
+    order = leading_order(zeta)[:k]
     zeta, c = zeta[order], c[:, order].astype(complex)
     c /= np.sqrt(np.einsum("in,ij,jn->n", c.conj(), M, c).real)
     big = c[np.argmax(np.abs(c), axis=0), np.arange(k)]
@@ -302,7 +303,7 @@ def convergence_table(
 # ----------------------------------------------------------------------------
 
 
-def _first_root(f: Callable[[float], float], start: float, step: float, stop: float) -> float:
+def first_root(f: Callable[[float], float], start: float, step: float, stop: float) -> float:
     """The smallest x in (start, stop] where f changes sign: march by ``step``, then brentq."""
     a, fa = start, f(start)
     while a < stop:
@@ -325,13 +326,13 @@ def alpha_threshold(
     Each eigenvalue grows monotonically with alpha (d zeta / d alpha = |Pi'|^2 / |Pi|^2), so the
     first sign change from alpha = 0 is the crossing.
     """
-    _check_count(n, size // 4, "n")  # the n-th of a parity class is resolved for n <= size / 4
-    return _first_root(lambda a: spectrum(0.0, a, size, parity)[n - 1].real, 0.0, 2.0, alpha_max)
+    check_count(n, size // 4, "n")  # the n-th of a parity class is resolved for n <= size / 4
+    return first_root(lambda a: spectrum(0.0, a, size, parity)[n - 1].real, 0.0, 2.0, alpha_max)
 
 
 def delta_threshold(size: int = DEFAULT_SIZE, delta_max: float = 100.0) -> float:
     """delta_c: the first delta > 0 (alpha = beta = eps = 0) where the leading eigenvalue reaches 0."""
-    return _first_root(lambda d: spectrum(1j * d, 0.0, size)[0].real, 0.0, 0.5, delta_max)
+    return first_root(lambda d: spectrum(1j * d, 0.0, size)[0].real, 0.0, 0.5, delta_max)
 
 
 @dataclass(frozen=True)
@@ -358,7 +359,7 @@ class Thresholds:
 
 def thresholds(size: int = DEFAULT_SIZE, u_modes: int = 3) -> Thresholds:
     """Thresholds by root finding on the spectrum (brentq, ~1e-13 relative)."""
-    u_modes = _check_count(u_modes, 8, "u_modes")
+    u_modes = check_count(u_modes, 8, "u_modes")
     return Thresholds(
         alpha_c=alpha_threshold(1, None, size),
         alpha_S=alpha_threshold(1, "odd", size),
@@ -388,12 +389,12 @@ def analytic_thresholds(u_modes: int = 3) -> Thresholds:
     """The same thresholds from the SM's characteristic equations (independent of the spectrum):
     U-modes sin(xi/2) = 0, S-mode and delta_c from xi/2 = tan(xi/2), i.e. the factors of
     :func:`characteristic_alpha` and :func:`characteristic_delta` (brentq on each factor)."""
-    u_modes = _check_count(u_modes, 8, "u_modes")
+    u_modes = check_count(u_modes, 8, "u_modes")
     s_factor = lambda x: 2.0 * math.sin(x / 2) - x * math.cos(x / 2)  # noqa: E731
-    xi_s = _first_root(s_factor, 1e-3, 0.25, 100.0)  # x = 0 is the trivial root
+    xi_s = first_root(s_factor, 1e-3, 0.25, 100.0)  # x = 0 is the trivial root
     xi_u, xi = [], 1e-3
     for _ in range(u_modes):
-        xi = _first_root(lambda x: math.sin(x / 2), xi + 1e-3, 0.25, 1000.0)
+        xi = first_root(lambda x: math.sin(x / 2), xi + 1e-3, 0.25, 1000.0)
         xi_u.append(xi)
     return Thresholds(alpha_c=xi_u[0] ** 2, alpha_S=xi_s**2, delta_c=xi_s, alpha_U=tuple(x**2 for x in xi_u))
 
@@ -719,10 +720,10 @@ def full_model_jacobian(params: Params, grid: Grid) -> scipy.sparse.csc_matrix:
 def full_model_slow_eigenvalues(params: Params, grid: Grid, k: int = 8, sigma: float = 0.0) -> np.ndarray:
     """The k eigenvalues of the full model's Jacobian nearest ``sigma`` [1/T] (shift-invert
     ARPACK), decreasing real part. The fast stretch/shear/twist modes (|zeta| >~ 1e4) are far away."""
-    _check_count(k, grid.n_unknowns - 2)
+    check_count(k, grid.n_unknowns - 2)
     _check_finite(sigma=sigma)
     zeta = scipy.sparse.linalg.eigs(full_model_jacobian(params, grid), k=k, sigma=sigma, return_eigenvectors=False)
-    return zeta[_sort(zeta)]
+    return zeta[leading_order(zeta)]
 
 
 def real_representation_spectrum(mu: complex, nu: complex, size: int = DEFAULT_SIZE) -> np.ndarray:
@@ -730,7 +731,7 @@ def real_representation_spectrum(mu: complex, nu: complex, size: int = DEFAULT_S
     (the real form of a complex-linear operator), decreasing real part, (2 size,)."""
     zeta = spectrum(mu, nu, size)
     both = np.concatenate([zeta, np.conj(zeta)])
-    return both[_sort(both)]
+    return both[leading_order(both)]
 
 
 @dataclass(frozen=True)
@@ -767,13 +768,13 @@ def compare_with_full_model(
     params: the full model's stiffness, drag and activities, in the paper's units kR_perp = gT = L = 1
     (the slow manifold's time unit).
     """
-    count = _check_count(count, 2 * size)
+    count = check_count(count, 2 * size)
     if params.kR_perp != 1.0 or params.gT != 1.0 or params.L != 1.0:
         raise ParameterError("compare_with_full_model needs the paper's units: kR_perp = gT = L = 1")
     mu, nu = complex_activities(params.alpha, params.beta, params.delta, params.eps)
     slow = real_representation_spectrum(mu, nu, size)
     slow = slow[np.argsort(np.abs(slow), kind="stable")[:count]]
-    slow = slow[_sort(slow)]
+    slow = slow[leading_order(slow)]
     z1, z2, z4 = (
         _matched(slow, full_model_slow_eigenvalues(params, Grid(m * n, spacing=spacing), k=count + 4))
         for m in (1, 2, 4)

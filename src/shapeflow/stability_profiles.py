@@ -39,7 +39,7 @@ from scipy.interpolate import PchipInterpolator
 from .coefficients import Expression, Profiles, Spec
 from .grid import Grid
 from .model import STIFFNESS_AND_DRAG, ParameterError, Params
-from .stability import _check_count, _first_root, _sort, galerkin_basis
+from .stability import check_count, first_root, leading_order, galerkin_basis
 
 #: The coefficients of the slow-manifold operator.
 SLOW_FIELDS = ("kR_perp", "gT", "alpha", "beta", "delta", "eps")
@@ -225,7 +225,7 @@ class ProfileModes:
 
 def _eig(A: np.ndarray, B: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
     zeta, c = scipy.linalg.eig(A, B, check_finite=False)
-    order = _sort(zeta)[:k]
+    order = leading_order(zeta)[:k]
     return zeta[order], c[:, order]
 
 
@@ -241,7 +241,7 @@ def profile_spectrum(
     slow manifold, with ``params`` overridden by ``profiles`` (frozen at time t [T]); decreasing
     real part. Only the leading ones are resolved: compare two sizes (as ``shapeflow stability
     profile`` does)."""
-    k = _check_count(k, size)
+    k = check_count(k, size)
     return _eig(*operator_matrices(profiles, params, size, t, grid), k)[0]
 
 
@@ -255,7 +255,7 @@ def profile_modes(
     grid: Grid | None = None,
 ) -> ProfileModes:
     """The k leading eigenvalues and their curvature eigenfunctions Pi(u) at the points u [L]."""
-    k = _check_count(k, size)
+    k = check_count(k, size)
     zeta, c = _eig(*operator_matrices(profiles, params, size, t, grid), k)
     s = np.asarray(u, float) / params.L
     kR = slow_coefficients(profiles, params, t, grid).functions["kR_perp"]
@@ -284,13 +284,13 @@ def profile_threshold(
     """The smallest amplitude A in (lo, hi] where Re zeta_1(make_profiles(A)) changes sign: (lo, hi]
     marched in ``steps`` equal intervals, brentq in the first that brackets a root (~1e-13).
     ParameterError when none does."""
-    _check_count(steps, 10_000, "steps")
+    check_count(steps, 10_000, "steps")
 
     def growth(A: float) -> float:
         return float(profile_spectrum(make_profiles(A), params, size, k=1)[0].real)
 
     try:
-        A = _first_root(growth, lo, (hi - lo) / steps, hi)
+        A = first_root(growth, lo, (hi - lo) / steps, hi)
     except ValueError:
         raise ParameterError(
             f"no threshold in ({lo:g}, {hi:g}]: the leading growth rate is {growth(lo):.6g} and {growth(hi):.6g} "
