@@ -49,8 +49,9 @@ def _mean_and_spread(x: np.ndarray) -> tuple[float, float]:
 def summary(ds: xr.Dataset) -> dict[str, object]:
     """Scalar observables at the final time (``speed_*`` = |v| over the rod, ``angular_speed_*``
     = |Omega|, ``kappa_bar`` = integral of kappa du, ``kappa_max``), ``dkappa_dt_mean`` over the
-    rod and the last 10% of the run, the solver's cost and status, and the rigid motion in the
-    lab from the reconstruction (``com_speed``, ``rotation_rate``, over the last 10%)."""
+    rod and the last 10% of the run, the solver's cost and status, the rigid motion in the
+    lab from the reconstruction (``com_speed``, ``rotation_rate``, over the last 10%), and the
+    attractor (``classification``, ``period``, ``lyapunov``: see :mod:`shapeflow.attractors`)."""
     grid = grid_of(ds)
     last = ds.isel(t=-1)
     speed = np.linalg.norm(last["v"].values, axis=-1)
@@ -80,6 +81,9 @@ def summary(ds: xr.Dataset) -> dict[str, object]:
         "grid": config["grid"],
     }
     out.update(_rigid_motion(ds))
+    from .attractors import attractor_summary  # attractors builds on this module
+
+    out.update(attractor_summary(ds))
     return out
 
 

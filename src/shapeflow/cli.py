@@ -11,7 +11,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from . import __version__, cli_profiles, cli_reconstruct, cli_stability, cli_steady, cli_viz
+from . import __version__, cli_profiles, cli_reconstruct, cli_stability, cli_steady, cli_sweep, cli_viz
 from .cli_common import EXIT_SOLVER, fail, refuse_bad_input
 from .model import PRESETS, ParameterError
 
@@ -250,6 +250,7 @@ def demo(
 cli_reconstruct.register(app)
 cli_steady.register(app)
 cli_viz.register(app)
+cli_sweep.register(app)
 cli_profiles.register(cli_stability.app)
 app.add_typer(cli_stability.app, name="stability")
 

@@ -1,0 +1,460 @@
+"""Sweeps: grid specs, the pure point function, the loss-free store, the local pool, a real Dask
+cluster on 127.0.0.1, the command line, and the layout of Fig. 3g against linear stability."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import warnings
+
+import numpy as np
+import pytest
+import typer
+import xarray as xr
+from typer.testing import CliRunner
+
+from shapeflow import cli_sweep, stability
+from shapeflow import sweep as sw
+from shapeflow.attractors import CLASSES
+from shapeflow.io import FileFormatError
+from shapeflow.model import ParameterError
+
+#: Tiny runs: a point costs ~0.05 s in this process.
+FAST = sw.SweepSettings(t_end=0.05, n=16, n_out=100)
+#: An activity that drives the strain past the model's validity within the first output.
+BREAKING = {"alpha": 1e4}
+#: Points of ~0.3 s each (limit-cycle side of the plane): slow enough to be mid-sweep when killing.
+SLOW = sw.SweepSettings(t_end=0.1, n=24, n_out=400)
+SLOW_ARGS = ["--t-end", "0.1", "--n", "24", "--n-out", "400"]
+#: A driver process running the two commands (as ``python -m shapeflow`` will once cli.py registers them).
+DRIVER = "import sys, typer; from shapeflow import cli_sweep; app = typer.Typer(); cli_sweep.register(app); app()"
+
+
+def _wait_for(condition, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(0.1)
+
+
+def _stop(process: subprocess.Popen) -> None:
+    if process.poll() is None:
+        process.kill()
+    process.wait(timeout=30)
+
+
+def _app() -> typer.Typer:
+    """A Typer app with the two commands registered (as shapeflow.cli does)."""
+    app = typer.Typer()
+    cli_sweep.register(app)
+    return app
+
+
+def deterministic(record: dict) -> dict:
+    """A record without its machine-dependent part (wall time, host, process, warnings)."""
+    return {k: v for k, v in record.items() if k != "run"}
+
+
+def stored(store: sw.SweepStore) -> dict[str, dict]:
+    return {k: deterministic(r) for k, r in store.records().items()}
+
+
+def mtimes(store: sw.SweepStore) -> dict[str, int]:
+    return {p.stem: p.stat().st_mtime_ns for p in (store.path / sw.POINTS).glob("*.json")}
+
+
+def small_grid(n_alpha: int = 2, n_beta: int = 2) -> list[dict]:
+    return sw.grid_points({"alpha": sw.parse_values(f"30:60:{n_alpha}"), "beta": sw.parse_values(f"0:2:{n_beta}")})
+
+
+# ----------------------------------------------------------------------------
+# Specs, keys, settings
+# ----------------------------------------------------------------------------
+
+
+def test_grid_specs():
+    values = sw.parse_values("40:120:17")
+    assert values.size == 17 and values[0] == 40.0 and values[-1] == 120.0
+    np.testing.assert_allclose(np.diff(values), (120.0 - 40.0) / 16)
+    np.testing.assert_array_equal(sw.parse_values("3.5"), [3.5])
+    np.testing.assert_array_equal(sw.parse_values("2:2:1"), [2.0])
+    points = sw.grid_points({"alpha": sw.parse_values("40:120:17"), "beta": sw.parse_values("0:6:13")})
+    assert len(points) == 17 * 13 and all(set(p) >= {"alpha", "beta", "delta", "eps", "kR_perp"} for p in points)
+
+
+@pytest.mark.parametrize("spec", ["a", "1:2", "1:2:0", "1:2:1.5", "nan", "1:inf:3", "1:2:1", "1:2:3:4"])
+def test_bad_specs_are_refused(spec):
+    with pytest.raises(ParameterError, match="--beta"):
+        sw.parse_values(spec, "beta")
+
+
+def test_keys_hash_parameters_and_settings():
+    p = {"alpha": 50.0}
+    key = sw.point_key(p, FAST)
+    assert key == sw.point_key({"alpha": 50}, FAST)  # same point, however written
+    assert key != sw.point_key({"alpha": 50.0, "beta": 1e-12}, FAST)
+    assert key != sw.point_key(p, sw.SweepSettings(t_end=0.05, n=16, n_out=101))
+    assert sw.SweepSettings.from_dict(json.loads(json.dumps(FAST.as_dict()))) == FAST
+
+
+def test_run_point_is_pure():
+    a, b = sw.run_point({"alpha": 50.0}, FAST), sw.run_point({"alpha": 50.0}, FAST)
+    assert deterministic(a) == deterministic(b)
+    assert a["status"] == "ok" and a["classification"] in CLASSES
+    assert np.array(a["kymograph"]["kappa"]).shape[1] == FAST.kymograph_u
+
+
+# ----------------------------------------------------------------------------
+# The store and the driver (in this process)
+# ----------------------------------------------------------------------------
+
+
+def test_a_failing_point_is_recorded_with_its_diagnosis_and_retried_once(tmp_path):
+    store = sw.SweepStore(tmp_path / "s.zarr", FAST)
+    points = [{"alpha": 30.0}, BREAKING]
+    report = sw.run_sweep(store, points, sw.InlineExecutor())
+    assert (report.computed, report.failed, report.retried) == (2, 1, 1)
+    failed = store.records()[sw.point_key(BREAKING, FAST)]
+    assert failed["status"] == "failed" and failed["attempts"] == sw.MAX_ATTEMPTS
+    assert "validity" in failed["message"] and failed["history"] and "validity" in failed["history"][0]
+    again = sw.run_sweep(store, points, sw.InlineExecutor())
+    assert again.computed == 0 and again.skipped == 2  # attempts used up: not silently retried forever
+    forced = sw.run_sweep(store, points, sw.InlineExecutor(), retry_failed=True)
+    assert forced.computed == 1 and store.records()[sw.point_key(BREAKING, FAST)]["attempts"] == 2 * sw.MAX_ATTEMPTS
+
+
+def test_rerun_computes_only_what_is_missing(tmp_path):
+    store = sw.SweepStore(tmp_path / "s.zarr", FAST)
+    points = small_grid()
+    assert sw.run_sweep(store, points, sw.InlineExecutor()).computed == len(points)
+    before = mtimes(store)
+    lost = sorted(before)[1]
+    store.point_path(lost).unlink()
+    report = sw.run_sweep(store, points, sw.InlineExecutor())
+    assert (report.skipped, report.computed) == (len(points) - 1, 1)
+    after = mtimes(store)
+    assert {k: v for k, v in after.items() if k != lost} == {k: v for k, v in before.items() if k != lost}
+
+
+def test_a_commit_is_all_or_nothing(tmp_path, monkeypatch):
+    store = sw.SweepStore(tmp_path / "s.zarr", FAST)
+    record = sw.run_point({"alpha": 30.0}, FAST)
+
+    def crash(*args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(os, "replace", crash)
+    with pytest.raises(KeyboardInterrupt):
+        store.commit(record)
+    assert list((store.path / sw.POINTS).iterdir()) == []  # neither the point nor a temporary file
+    monkeypatch.undo()
+    store.commit(record)
+    assert store.records() == {record["key"]: record}
+
+
+def test_a_store_holds_one_settings(tmp_path):
+    path = tmp_path / "s.zarr"
+    sw.SweepStore(path, FAST)
+    with pytest.raises(ParameterError, match="n_out"):
+        sw.SweepStore(path, sw.SweepSettings(t_end=0.05, n=16, n_out=200))
+    other = sw.run_point({"alpha": 30.0}, sw.SweepSettings(t_end=0.05, n=16, n_out=50))
+    with pytest.raises(ParameterError, match="other settings"):
+        sw.SweepStore.open(path).commit(other)
+    (tmp_path / "busy").mkdir()
+    (tmp_path / "busy" / "data.txt").write_text("x")
+    with pytest.raises(ParameterError, match="not a sweep store"):
+        sw.SweepStore(tmp_path / "busy", FAST)
+    with pytest.raises(FileFormatError):
+        sw.SweepStore.open(tmp_path / "busy")
+
+
+def test_zarr_view_is_rebuilt_from_the_points(tmp_path):
+    store = sw.SweepStore(tmp_path / "s.zarr", FAST)
+    points = [*small_grid(), BREAKING]
+    sw.run_sweep(store, points, sw.InlineExecutor())
+    view = store.write_view()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the store's other files must not bother zarr readers
+        on_disk = xr.open_zarr(store.path).load()
+    assert on_disk.sizes["point"] == len(points)
+    xr.testing.assert_identical(
+        on_disk[["classification", "period", "kymograph"]], view[["classification", "period", "kymograph"]]
+    )
+    broken = view.where(view["alpha"] == BREAKING["alpha"], drop=True)
+    assert list(broken["classification"].values) == ["failed"] and "validity" in str(broken["message"].values[0])
+    keys = list(view["key"].values)
+    for key, record in store.records().items():
+        if record["status"] == "ok":
+            assert view["kappa_bar"].values[keys.index(key)] == record["kappa_bar"]
+
+
+# ----------------------------------------------------------------------------
+# The local pool
+# ----------------------------------------------------------------------------
+
+
+def test_local_pool_gives_the_same_records_as_this_process(tmp_path):
+    points = [*small_grid(), BREAKING]
+    inline, pooled = sw.SweepStore(tmp_path / "a.zarr", FAST), sw.SweepStore(tmp_path / "b.zarr", FAST)
+    sw.run_sweep(inline, points, sw.InlineExecutor())
+    with sw.LocalExecutor(2) as pool:
+        report = sw.run_sweep(pooled, points, pool)
+    assert report.computed == len(points)
+    assert stored(pooled) == stored(inline)
+    assert len({r["run"]["pid"] for r in pooled.records().values()} - {os.getpid()}) >= 1
+
+
+@pytest.mark.slow
+def test_local_pool_survives_a_killed_worker(tmp_path):
+    store = sw.SweepStore(tmp_path / "s.zarr", SLOW)
+    points = sw.grid_points({"alpha": sw.parse_values("90:120:4"), "beta": [5.0]})
+    killed = []
+
+    def kill_a_worker(report: sw.SweepReport) -> None:
+        if report.computed == 1 and not killed:
+            killed.append(next(iter(store.records().values()))["run"]["pid"])
+            os.kill(killed[0], signal.SIGKILL)
+
+    with sw.LocalExecutor(2) as pool:
+        report = sw.run_sweep(store, points, pool, progress=kill_a_worker)
+    assert killed and report.computed == len(points) and report.failed == 0
+    assert {r["status"] for r in store.records().values()} == {"ok"} and len(store.records()) == len(points)
+
+
+# ----------------------------------------------------------------------------
+# Command line
+# ----------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_the_driver_keeping_every_finished_point(tmp_path):
+    store = tmp_path / "sweep.zarr"
+    argv = [
+        "sweep",
+        "--alpha",
+        "90:120:6",
+        "--beta",
+        "5",
+        *SLOW_ARGS,
+        "--store",
+        str(store),
+        "--workers",
+        "0",
+        "--quiet",
+    ]
+    driver = subprocess.Popen(
+        [sys.executable, "-c", DRIVER, *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        _wait_for(lambda: len(list((store / sw.POINTS).glob("*.json"))) >= 1, 120, "a stored point")
+        driver.send_signal(signal.SIGINT)
+        _, err = driver.communicate(timeout=60)
+    finally:
+        _stop(driver)
+    assert driver.returncode == 130 and "rerun the same command" in err
+    kept = sw.SweepStore.open(store).records()
+    assert 1 <= len(kept) < 6 and {r["status"] for r in kept.values()} == {"ok"}
+
+
+@pytest.fixture(scope="module")
+def cli() -> typer.Typer:
+    return _app()
+
+
+FAST_ARGS = ["--t-end", "0.05", "--n", "16", "--n-out", "100"]
+
+
+def test_cli_sweep_then_phase_diagram(cli, tmp_path):
+    runner = CliRunner()
+    store = tmp_path / "sweep.zarr"
+    args = [
+        "sweep",
+        "--alpha",
+        "30:60:2",
+        "--beta",
+        "0:2:2",
+        *FAST_ARGS,
+        "--store",
+        str(store),
+        "--workers",
+        "0",
+        "--quiet",
+    ]
+    first = runner.invoke(cli, [*args, "--json"])
+    assert first.exit_code == 0, first.output
+    data = json.loads(first.stdout)
+    assert data["report"]["computed"] == 4 and sum(data["counts"].values()) == 4
+    again = runner.invoke(cli, [*args, "--json"])
+    assert json.loads(again.stdout)["report"]["skipped"] == 4
+    figure = tmp_path / "phase.png"
+    drawn = runner.invoke(cli, ["phase-diagram", str(store), "--out", str(figure), "--no-boundaries"])
+    assert drawn.exit_code == 0, drawn.output
+    assert figure.stat().st_size > 0 and "straight" in drawn.stdout and "total" in drawn.stdout
+
+
+def test_cli_refuses_bad_input_and_reports_failures(cli, tmp_path):
+    runner = CliRunner()
+    store = tmp_path / "sweep.zarr"
+    bad = runner.invoke(cli, ["sweep", "--alpha", "1:2", "--store", str(store)])
+    assert bad.exit_code == 2 and "--alpha" in bad.output and not store.exists()
+    both = runner.invoke(cli, ["sweep", "--store", str(store), "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"])
+    assert both.exit_code == 2 and "not both" in both.output and not store.exists()
+    broken = runner.invoke(
+        cli,
+        ["sweep", "--alpha", str(BREAKING["alpha"]), *FAST_ARGS, "--store", str(store), "--workers", "0", "--quiet"],
+    )
+    assert broken.exit_code == 3 and "failed" in broken.output
+    other = runner.invoke(
+        cli, ["sweep", "--alpha", "30", "--t-end", "0.1", "--n", "16", "--store", str(store), "--workers", "0"]
+    )
+    assert other.exit_code == 2 and "other settings" in other.output
+    no_store = runner.invoke(cli, ["phase-diagram", str(tmp_path / "missing.zarr")])
+    assert no_store.exit_code == 2
+
+
+# ----------------------------------------------------------------------------
+# A real Dask cluster on 127.0.0.1 (slow)
+# ----------------------------------------------------------------------------
+
+
+@pytest.fixture
+def dask_cluster(tmp_path):
+    """A scheduler and two single-thread workers (no nanny: killing one kills the worker), all on
+    127.0.0.1, as subprocesses; yields (address, {name: process}); everything is killed after."""
+    from distributed import Client
+
+    file = tmp_path / "scheduler.json"
+    common = ["--no-dashboard"]
+    processes = {
+        "scheduler": subprocess.Popen(
+            [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
+             "--scheduler-file", str(file), "--idle-timeout", "600", *common],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        )
+    }  # fmt: skip
+    try:
+        _wait_for(lambda: file.exists() and file.stat().st_size > 0, 60, "the scheduler file")
+        address = json.loads(file.read_text())["address"]
+        for name in ("w1", "w2"):
+            processes[name] = subprocess.Popen(
+                [sys.executable, "-m", "distributed.cli.dask_worker", address, "--name", name, "--nthreads", "1",
+                 "--no-nanny", "--host", "127.0.0.1", "--death-timeout", "60", "--local-directory", str(tmp_path),
+                 *common],
+                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            )  # fmt: skip
+        with Client(address, timeout=30) as client:
+            client.wait_for_workers(2, timeout=90)
+        yield address, processes
+    finally:
+        for process in processes.values():
+            _stop(process)
+
+
+@pytest.mark.slow
+def test_dask_sweep_survives_a_killed_worker_and_a_killed_driver(dask_cluster, tmp_path):
+    address, processes = dask_cluster
+    points = sw.grid_points({"alpha": sw.parse_values("90:120:4"), "beta": sw.parse_values("4:6:3")})
+    # 1. a worker dies mid-sweep: every point is still computed and stored
+    store = sw.SweepStore(tmp_path / "dask.zarr", SLOW)
+
+    def kill_first_worker(report: sw.SweepReport) -> None:
+        if report.computed == 1:
+            processes["w1"].send_signal(signal.SIGKILL)
+
+    with sw.DaskExecutor(address) as executor:
+        report = sw.run_sweep(store, points, executor, progress=kill_first_worker)
+    assert processes["w1"].wait(timeout=10) == -signal.SIGKILL
+    assert report.computed == len(points) and report.failed == 0
+    assert {r["status"] for r in store.records().values()} == {"ok"} and len(store.records()) == len(points)
+
+    # 2. the driver is killed mid-sweep; the rerun recomputes no stored point
+    path = tmp_path / "driver.zarr"
+    argv = [
+        "sweep",
+        "--alpha",
+        "90:120:4",
+        "--beta",
+        "4:6:3",
+        *SLOW_ARGS,
+        "--store",
+        str(path),
+        "--scheduler",
+        address,
+        "--quiet",
+    ]
+    driver = subprocess.Popen(
+        [sys.executable, "-c", DRIVER, *argv], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    try:
+        points_dir = path / sw.POINTS
+        _wait_for(lambda: points_dir.is_dir() and len(list(points_dir.glob("*.json"))) >= 2, 120, "two stored points")
+        driver.send_signal(signal.SIGKILL)
+        assert driver.wait(timeout=10) == -signal.SIGKILL
+    finally:
+        _stop(driver)
+    partial = sw.SweepStore.open(path)
+    before = mtimes(partial)
+    assert 2 <= len(before) < len(points)
+    rerun = CliRunner().invoke(_app(), [*argv, "--json"])
+    assert rerun.exit_code == 0, rerun.output
+    report = json.loads(rerun.stdout)["report"]
+    assert report["skipped"] == len(before) and report["computed"] == len(points) - len(before)
+    after = mtimes(partial)
+    assert {k: after[k] for k in before} == before and len(after) == len(points)
+
+    # 3. the local pool stores the same results for the same points
+    local = sw.SweepStore(tmp_path / "local.zarr", SLOW)
+    with sw.LocalExecutor(2) as pool:
+        sw.run_sweep(local, points, pool)
+    assert stored(local) == stored(store) == stored(partial)
+
+
+# ----------------------------------------------------------------------------
+# Fig. 3g: the classified (alpha, beta) plane against linear stability (slow)
+# ----------------------------------------------------------------------------
+
+
+def linear_class(alpha: float, beta: float) -> str:
+    """What the straight rod's spectrum predicts: stable -> straight; a real unstable leading
+    eigenvalue -> fixed_point; an unstable complex pair -> hopf."""
+    z1, _ = stability.leading_pair(alpha, beta)
+    if z1.real < 0:
+        return "straight"
+    return "hopf" if abs(z1.imag) > 0 else "fixed_point"
+
+
+@pytest.mark.slow
+def test_fig3g_layout_against_linear_stability_at_two_resolutions(tmp_path):
+    """Straight below the first boundary, fixed points between it and the collision line, limit
+    cycles beyond the Hopf line at beta = 5; the same classes at N = 40 and 60."""
+    points = sw.grid_points({"alpha": [30.0, 60.0, 100.0], "beta": [0.0, 2.0, 5.0]})
+    classes = {}
+    for n in (40, 60):
+        store = sw.SweepStore(tmp_path / f"n{n}.zarr", sw.SweepSettings(n=n))
+        assert sw.run_sweep(store, points, sw.InlineExecutor()).failed == 0
+        classes[n] = {
+            (r["params"]["alpha"], r["params"]["beta"]): r["classification"] for r in store.records().values()
+        }
+    assert classes[40] == classes[60]
+    predicted = {(p["alpha"], p["beta"]): linear_class(p["alpha"], p["beta"]) for p in points}
+    expected = {"straight": "straight", "fixed_point": "fixed_point"}
+    checked = 0
+    for point, found in classes[60].items():
+        if predicted[point] in expected:
+            assert found == expected[predicted[point]], (point, predicted[point], found)
+            checked += 1
+        elif point[1] == 5.0:
+            assert found == "limit_cycle", (point, found)
+            checked += 1
+    assert checked >= 7 and {"straight", "fixed_point", "limit_cycle"} <= set(classes[60].values())
+    view = store.write_view()
+    figure = tmp_path / "fig3g.png"
+    result = CliRunner().invoke(_app(), ["phase-diagram", str(store.path), "--out", str(figure)])
+    assert result.exit_code == 0, result.output
+    assert figure.stat().st_size > 0 and "no stability curves" not in result.stdout
+    assert view.sizes["point"] == len(points)
