@@ -475,3 +475,17 @@ def test_cli_reconstruct_refuses_bad_input(tmp_path, cli):
     assert cli(tmp_path / "missing.nc").exit_code == 2
     assert cli(tmp_path / "missing.nc", "--scheme", "rk4").exit_code == 2
     assert sorted(tmp_path.iterdir()) == []
+
+
+def test_step_record_resolves_motion_between_sparse_frames():
+    """The solver's per-step record of V(t, 0) makes the reconstruction independent of how often
+    frames are saved: a hairpin saved 20 times (turning ~10 rad between frames) is placed where
+    a run saved 2000 times places it; the frames alone (no record) could not do that."""
+    params = sf.Params.preset("hairpin")
+    dense = sf.simulate(params, 0.1, n_out=2000)
+    sparse = sf.simulate(params, 0.1, n_out=20)
+    r_dense = reconstruct_dataset(dense)["r"].sel(t=sparse["t"], method="nearest").values
+    r_sparse = reconstruct_dataset(sparse)["r"].values
+    assert np.max(np.abs(r_sparse - r_dense)) < 1e-3
+    frames_only = reconstruct_dataset(sparse.drop_vars(["v_base", "Omega_base", "t_step"]))["r"].values
+    assert np.max(np.abs(frames_only - r_dense)) > 1e-2

@@ -18,7 +18,7 @@ import numpy as np
 
 from . import rodas
 from .coefficients import CoefficientTable, Profiles
-from .dynamics import rhs
+from .dynamics import node_velocities, rhs
 from .grid import Grid
 from .model import ParameterError, Params
 
@@ -102,6 +102,49 @@ class StepperState:
         return cls(int(d["i_out"]), float(d["h"]), np.array(d["ctrl"], float), np.array(d["stats"], np.int64), float(d["wall_s"]))
 
 
+class StepRecord:
+    """The solver's own record of the rod's base: t and (v, Omega) at u = 0 after every accepted
+    step (exact, not interpolated), for reconstructing the rigid motion between saved frames.
+    Grows as needed; ``t`` (k,), ``V`` (k, 6) are the entries so far."""
+
+    def __init__(self, capacity: int = 4096, t: np.ndarray | None = None, V: np.ndarray | None = None):
+        k = 0 if t is None else len(t)
+        self._t = np.empty(max(capacity, 2 * k))
+        self._V = np.empty((self._t.size, 6))
+        self._n = np.array([k], dtype=np.int64)
+        if k:
+            self._t[:k], self._V[:k] = t, V
+
+    def append(self, t: float, V: np.ndarray) -> None:
+        if self.full:
+            self.grow()
+        self._t[self._n[0]], self._V[self._n[0]] = t, V
+        self._n[0] += 1
+
+    def grow(self) -> None:
+        k = int(self._n[0])
+        t, V = self._t[:k], self._V[:k]
+        self._t = np.empty(2 * self._t.size)
+        self._V = np.empty((self._t.size, 6))
+        self._t[:k], self._V[:k] = t, V
+
+    @property
+    def full(self) -> bool:
+        return int(self._n[0]) == self._t.size
+
+    def buffers(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(rec_t, rec_v, rec_n) for :func:`shapeflow.rodas.advance`."""
+        return self._t, self._V, self._n
+
+    @property
+    def t(self) -> np.ndarray:
+        return self._t[: self._n[0]].copy()
+
+    @property
+    def V(self) -> np.ndarray:
+        return self._V[: self._n[0]].copy()
+
+
 #: Run status values: finished, stopped by the solver, stopped by a signal or a caller.
 COMPLETE, FAILED, INTERRUPTED = "complete", "failed", "interrupted"
 
@@ -121,6 +164,7 @@ class Trajectory:
     stats: dict[str, object] = field(default_factory=dict)
     status: str = COMPLETE
     message: str = "ok"
+    record: "StepRecord | None" = None
 
     @property
     def complete(self) -> bool:
@@ -192,7 +236,7 @@ def _warm_up() -> None:
         work = table.at(0.0)
         rodas.advance(
             y.copy(), f.copy(), 0.0, 1e-6, 1e-5, work, table.rows, table.knots, table.poly, grid.dm, grid.dn,
-            1e-6, 1e-9, math.inf, 1e-14, 100, stats, np.zeros(2),
+            1e-6, 1e-9, math.inf, 1e-14, 100, stats, np.zeros(2), *StepRecord(4).buffers(),
         )  # fmt: skip
 
 
@@ -220,7 +264,7 @@ def integrate(
     settings: SolverSettings = SolverSettings(),
     progress: Callable[[float], None] | None = None,
     table: CoefficientTable | None = None,
-    resume: tuple[np.ndarray, StepperState] | None = None,
+    resume: tuple[np.ndarray, StepperState, StepRecord] | None = None,
     checkpoint: Callable[[Trajectory], None] | None = None,
     checkpoint_every: float | None = None,
     should_stop: Callable[[], str | None] | None = None,
@@ -228,8 +272,8 @@ def integrate(
     """Integrate from y0 at t_out[0] and return the states at all of ``t_out``.
 
     table: per-node, possibly time-dependent coefficients (default: uniform, from ``params``;
-    see :mod:`shapeflow.coefficients`). resume: frames done
-    (i_out, 6 (N-1)) and the stepper state of an earlier partial run, continued exactly.
+    see :mod:`shapeflow.coefficients`). resume: frames done (i_out, 6 (N-1)), the stepper
+    state and the step record of an earlier partial run, continued exactly.
     checkpoint(partial trajectory) is called at the first output at or after every multiple of
     ``checkpoint_every`` [T]. should_stop() is polled after each output; a non-None reason
     stops the run. Raises :class:`SolverFailure` (carrying the partial trajectory) when the
@@ -249,26 +293,35 @@ def integrate(
         Y[0] = y
         state = StepperState(h=float(settings.h0))
         state.stats[rodas.S_RHS] = 1
+        record = StepRecord()
     else:
-        done, state = resume
+        done, state, record = resume
         Y[: state.i_out] = done
         y = Y[state.i_out - 1].copy()
     _warm_up()
     t = float(t_out[state.i_out - 1])
     coef = table.at(t)  # working copy: the stepper rewrites its time-dependent rows
     f = rhs(y, coef, grid.dm, grid.dn)
+    if resume is None:
+        v, Omega = node_velocities(y, coef, grid)
+        record.append(t, np.concatenate([v[0], Omega[0]]))
     next_checkpoint = None if checkpoint_every is None else (np.floor(t / checkpoint_every) + 1) * checkpoint_every
 
     def partial(status: str, message: str) -> Trajectory:
         i = state.i_out
-        return Trajectory(t_out[:i].copy(), Y[:i].copy(), t_out, state, _stats(state, t), status, message)
+        return Trajectory(t_out[:i].copy(), Y[:i].copy(), t_out, state, _stats(state, t), status, message, record)
 
     while state.i_out < t_out.size:
         start = time.perf_counter()
-        status, t, state.h = rodas.advance(
-            y, f, t, state.h, float(t_out[state.i_out]), coef, table.rows, table.knots, table.poly, grid.dm, grid.dn,
-            settings.rtol, settings.atol, settings.h_max, settings.h_min, settings.max_steps, state.stats, state.ctrl,
-        )  # fmt: skip
+        status = rodas.RECORD_FULL
+        while status == rodas.RECORD_FULL:
+            if record.full:
+                record.grow()
+            status, t, state.h = rodas.advance(
+                y, f, t, state.h, float(t_out[state.i_out]), coef, table.rows, table.knots, table.poly,
+                grid.dm, grid.dn, settings.rtol, settings.atol, settings.h_max, settings.h_min,
+                settings.max_steps, state.stats, state.ctrl, *record.buffers(),
+            )  # fmt: skip
         state.wall_s += time.perf_counter() - start
         if status != rodas.OK:
             raise SolverFailure(*_failure(partial, FAILED, _diagnosis(status, t, state.h, y, f, grid)))
@@ -285,7 +338,7 @@ def integrate(
         if next_checkpoint is not None and t >= next_checkpoint * (1 - 1e-12) and state.i_out < t_out.size:
             checkpoint(partial(INTERRUPTED, f"checkpoint at t={t:.6g}; resume to continue"))
             next_checkpoint = (np.floor(t / checkpoint_every * (1 + 1e-12)) + 1) * checkpoint_every
-    return Trajectory(t_out.copy(), Y, t_out, state, _stats(state, t))
+    return Trajectory(t_out.copy(), Y, t_out, state, _stats(state, t), record=record)
 
 
 def _failure(partial: Callable[[str, str], Trajectory], status: str, message: str) -> tuple[str, Trajectory]:

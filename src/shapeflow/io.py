@@ -7,6 +7,8 @@ Layout of a run file:
   curvature-twist, velocity and angular velocity on the nodes; ``kappa`` (t, u) the
   scalar curvature sqrt(Pi2^2 + Pi3^2) [1/L]
 - ``state`` (unknown,): the exact solver state at the last frame (for resuming)
+- ``t_step`` (step,) [T], ``v_base``, ``Omega_base`` (step, component): the velocities at
+  u = 0 after every accepted step (the solver's record, for the reconstruction)
 - attrs: ``param_*`` (every :class:`~shapeflow.model.Params` field), ``grid_*``,
   ``solver_*`` (settings), ``stat_*`` (solver statistics), ``status``
   (complete / failed / interrupted), ``complete`` (1/0), ``message``, provenance
@@ -35,7 +37,7 @@ from . import __version__
 from .dynamics import node_velocities
 from .grid import Grid
 from .initial import unpack
-from .integrate import SolverSettings, Trajectory
+from .integrate import SolverSettings, StepRecord, Trajectory
 from .coefficients import Profiles
 from .model import COEF_ROWS, ParameterError, Params
 
@@ -99,6 +101,11 @@ def to_dataset(
     )
     for name in profiles.specs:
         ds[f"profile_{name}"] = (("t", "u"), coefs[:, COEF_ROWS.index(name)], {"long_name": f"{name}(u, t)"})
+    if traj.record is not None:
+        V = traj.record.V
+        ds = ds.assign_coords(t_step=("step", traj.record.t, {"units": "T", "long_name": "time of every accepted step"}))
+        ds["v_base"] = (("step", "component"), V[:, :3], {"long_name": "v at u = 0 after every step", "units": "L/T"})
+        ds["Omega_base"] = (("step", "component"), V[:, 3:], {"long_name": "Omega at u = 0 after every step", "units": "1/T"})
     config = {
         "params": params.as_dict(),
         "grid": grid.as_dict(),
@@ -150,6 +157,14 @@ def coefficients_of(ds: xr.Dataset, k: int) -> np.ndarray:
     for name in config_of(ds).get("profiles", {}):
         coef[COEF_ROWS.index(name)] = ds[f"profile_{name}"].values[k]
     return coef
+
+
+def record_of(ds: xr.Dataset) -> StepRecord:
+    """The solver's step record stored in a run Dataset (empty if the file has none)."""
+    if "t_step" not in ds.coords:
+        return StepRecord()
+    V = np.concatenate([ds["v_base"].values, ds["Omega_base"].values], axis=1)
+    return StepRecord(t=ds["t_step"].values, V=V)
 
 
 def profiles_of(ds: xr.Dataset) -> Profiles:

@@ -130,12 +130,15 @@ def integrate_phi(
     V0: VelocityAtBase,
     scheme: str = "magnus4",
     pose: Pose | None = None,
+    t_base: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """phi(t, u) from the strain fields and the velocity at u = 0.
 
     t (n_t,) [T], u (N+1,) [L]: increasing grids; h, Pi (n_t, N+1, 3): frame components at
     the nodes [1], [1/L]; V0(t) -> (v (3,) [L/T], Omega (3,) [1/T]) at u = 0, called at the
-    step points of the scheme; pose: phi(t[0], 0) (default identity). Returns R
+    step points of the scheme (with an array of times if it accepts one, returning (m, 3)
+    each); pose: phi(t[0], 0) (default identity); t_base: extra times at which the motion of
+    u = 0 is stepped between the saved ones (e.g. the solver's steps). Returns R
     (n_t, N+1, 3, 3) (columns e1, e2, e3) and r (n_t, N+1, 3) [L], lab components.
     """
     if scheme not in SCHEMES:
@@ -143,9 +146,18 @@ def integrate_phi(
     pose = Pose() if pose is None else pose
 
     def velocity(times: np.ndarray) -> np.ndarray:
+        try:
+            v, w = V0(times)
+            if np.shape(v) == (times.size, 3) and np.shape(w) == (times.size, 3):
+                return np.concatenate([v, w], axis=-1)
+        except (TypeError, ValueError):
+            pass
         return np.array([np.concatenate(V0(s)) for s in times]).reshape(-1, 6)
 
-    R_base, r_base = _accumulate(pose.R, pose.r, _increments(t, velocity, scheme))
+    steps = t if t_base is None else np.union1d(t, t_base[(t_base > t[0]) & (t_base < t[-1])])
+    R_steps, r_steps = _accumulate(pose.R, pose.r, _increments(steps, velocity, scheme))
+    saved = np.searchsorted(steps, t)
+    R_base, r_base = R_steps[saved], r_steps[saved]
     E = np.concatenate([h, Pi], axis=-1)
 
     def strain(points: np.ndarray) -> np.ndarray:
@@ -161,13 +173,20 @@ def integrate_phi(
 
 
 def velocity_spline(ds: xr.Dataset) -> VelocityAtBase:
-    """V0(t) -> (v, Omega) at u = 0: not-a-knot cubic spline over the saved times."""
-    V = np.concatenate([ds["v"].isel(u=0).values, ds["Omega"].isel(u=0).values], axis=-1)
-    spline = CubicSpline(ds["t"].values, V, axis=0)
+    """V0(t) -> (v, Omega) at u = 0: not-a-knot cubic spline through the solver's step record
+    (``t_step``, ``v_base``, ``Omega_base``: every accepted step), or, for files without it,
+    through the saved frames."""
+    if "t_step" in ds.coords:
+        t = ds["t_step"].values
+        V = np.concatenate([ds["v_base"].values, ds["Omega_base"].values], axis=-1)
+    else:
+        t = ds["t"].values
+        V = np.concatenate([ds["v"].isel(u=0).values, ds["Omega"].isel(u=0).values], axis=-1)
+    spline = CubicSpline(t, V, axis=0)
 
-    def V0(t: float) -> tuple[np.ndarray, np.ndarray]:
+    def V0(t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         value = spline(t)
-        return value[:3], value[3:]
+        return value[..., :3], value[..., 3:]
 
     return V0
 
@@ -180,10 +199,11 @@ def reconstruct_dataset(
 
     scheme: "magnus4" (default, 4th order in t and u) or "lie-euler" (the paper's, 1st order);
     pose: phi at the first saved time and u = 0 (default r = 0, identity frame);
-    V0(t) -> (v (3,), Omega (3,)) at u = 0, e.g. the solver's dense output. By default V0 is a
-    cubic-spline interpolant of the saved v, Omega at u = 0 over t, so motion faster than the
-    output spacing (e.g. the initial fast relaxation) is not resolved; observables invariant
-    under rigid motions of the whole run are unaffected. Needs at least two saved times.
+    V0(t) -> (v (3,), Omega (3,)) at u = 0. By default V0 is :func:`velocity_spline`: a cubic
+    spline through the solver's record of every accepted step, and the motion of u = 0 is
+    stepped at those steps, so the motion between saved frames (the initial fast relaxation
+    included) is resolved at the solver's own resolution.
+    Needs at least two saved times.
     """
     if ds.sizes["t"] < 2:
         raise ParameterError("reconstruction needs at least two saved times")
@@ -197,6 +217,7 @@ def reconstruct_dataset(
         velocity_spline(ds) if V0 is None else V0,
         scheme,
         pose,
+        t_base=ds["t_step"].values if "t_step" in ds.coords else None,
     )
     out = ds.assign_coords(xyz=["x", "y", "z"], director=[1, 2, 3]).assign(
         r=(("t", "u", "xyz"), r, {"long_name": "centreline r (lab components)", "units": "L"}),

@@ -38,8 +38,9 @@ FAC_MIN = 0.2  # h_new / h >= FAC_MIN
 FAC_MAX = 6.0  # h_new / h <= FAC_MAX
 
 # status codes of advance()
-OK, MAX_STEPS, STEP_COLLAPSE, NOT_FINITE = 0, 1, 2, 3
+OK, MAX_STEPS, STEP_COLLAPSE, NOT_FINITE, RECORD_FULL = 0, 1, 2, 3, 4
 STATUS_TEXT = {
+    RECORD_FULL: "the step record is full (internal: grow it and call again)",
     OK: "ok",
     MAX_STEPS: "the step budget (max_steps) was exhausted",
     STEP_COLLAPSE: "the step size collapsed below h_min (error test kept failing)",
@@ -83,13 +84,18 @@ def coef_at(t, coef, rows, knots, poly):
 
 
 @njit(cache=True, error_model="numpy")
-def advance(y, f0, t, h, t_stop, coef, rows, knots, poly, dm, dn, rtol, atol, h_max, h_min, max_steps, stats, ctrl):
+def advance(
+    y, f0, t, h, t_stop, coef, rows, knots, poly, dm, dn, rtol, atol, h_max, h_min, max_steps, stats, ctrl,
+    rec_t, rec_v, rec_n,
+):  # fmt: skip
     """Integrate dy/dt = rhs(y; coef(t)) from t to exactly t_stop, in place.
 
     y, f0: state and rhs at t, (n,), updated. h: proposed step. coef (10, N+1): the
     coefficients, with rows/knots/poly their time dependence (empty rows: constant; then
     coef is never written). ctrl (2,): controller memory (last accepted h, its error), kept
-    between calls; ctrl[0] <= 0 means none yet.
+    between calls; ctrl[0] <= 0 means none yet. rec_t (M,), rec_v (M, 6), rec_n (1,): the
+    step record, (t, v, Omega at u = 0) after every accepted step, rec_n[0] entries used; the
+    call returns RECORD_FULL before a step that would not fit (M = 0: no record).
     Returns (status, t, h) with h the step proposed for the next call.
     """
     n = y.shape[0]
@@ -110,6 +116,8 @@ def advance(y, f0, t, h, t_stop, coef, rows, knots, poly, dm, dn, rtol, atol, h_
     ft = np.zeros(n)  # d rhs / dt at fixed y (non-autonomous problems only)
     fm = np.empty(n)
     timed = rows.shape[0] > 0
+    recording = rec_t.shape[0] > 0
+    c_base = 0.5 * dm[0] / (0.5 * (dm[0] + dm[1]))  # linear extrapolation of midpoints 0, 1 to u = 0
     k1 = np.empty(n)
     k2 = np.empty(n)
     k3 = np.empty(n)
@@ -122,6 +130,9 @@ def advance(y, f0, t, h, t_stop, coef, rows, knots, poly, dm, dn, rtol, atol, h_
     while t < t_stop:
         if stats[S_STEPS] + stats[S_REJECT] >= max_steps:
             status = MAX_STEPS
+            break
+        if recording and rec_n[0] >= rec_t.shape[0]:
+            status = RECORD_FULL
             break
         if need_jac:
             if timed:
@@ -227,6 +238,12 @@ def advance(y, f0, t, h, t_stop, coef, rows, knots, poly, dm, dn, rtol, atol, h_
             f0[:] = f1
             t = t_new
             stats[S_STEPS] += 1
+            if recording:  # V holds the midpoint velocities of the new state (from f1)
+                k = rec_n[0]
+                rec_t[k] = t
+                for c in range(6):
+                    rec_v[k, c] = V[0, c] - c_base * (V[1, c] - V[0, c])
+                rec_n[0] = k + 1
             need_jac = True
             # a step clipped to t_stop says little about the next: keep the planned one
             h = h_try if last else h / fac_new

@@ -12,7 +12,7 @@ from .coefficients import Profiles, Spec
 from .grid import Grid
 from .initial import pack
 from .integrate import INTERRUPTED, SolverFailure, SolverSettings, StepperState, Trajectory, integrate, output_times
-from .io import config_of, grid_of, params_of, profiles_of, settings_of, to_dataset
+from .io import config_of, grid_of, params_of, profiles_of, record_of, settings_of, to_dataset
 from .model import ParameterError, Params
 
 
@@ -102,7 +102,8 @@ def resume(
     done[-1] = ds["state"].values  # exact, not rebuilt from h = e1 + w
     if done.shape[0] != stepper.i_out or not np.array_equal(ds["t"].values, t_out[: stepper.i_out]):
         raise ParameterError("the run file's frames do not match its stored schedule; it cannot be resumed")
-    return _run(params, grid, settings, profiles, t_out, None, (done, stepper), progress, checkpoint, checkpoint_every, should_stop)
+    resume_from = (done, stepper, record_of(ds))
+    return _run(params, grid, settings, profiles, t_out, None, resume_from, progress, checkpoint, checkpoint_every, should_stop)
 
 
 def _run(params, grid, settings, profiles, t_out, y, resume_from, progress, checkpoint, checkpoint_every, should_stop) -> xr.Dataset:
