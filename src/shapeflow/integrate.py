@@ -41,7 +41,7 @@ def _count(name: str, value: object) -> int:
 class SolverSettings:
     """Time-integration settings (times in T = gT L^4 / kR_perp).
 
-    rtol, atol: local error tolerances (per component: atol + rtol |y|).
+    rtol, atol: local error tolerances (per component: atol + rtol max(|y_n|, |y_n+1|), RMS norm).
     h0: first step; h_max: largest step (default: no limit); h_min: step-collapse limit.
     max_steps: step budget (accepted + rejected) for the whole run.
     max_strain: largest |h - e1| component accepted at an output (beyond it the harmonic
