@@ -54,6 +54,7 @@ def test_flags_override_the_preset(tmp_path):
         (["--t-end", "-1"], "t_end"),
         (["--preset", "spiral"], "preset"),
         (["--spacing", "random"], "spacing"),
+        (["--method", "euler"], "method"),
     ],
 )
 def test_bad_input_is_refused_before_any_work(tmp_path, args, name):

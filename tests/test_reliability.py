@@ -233,6 +233,7 @@ CLI_VALUES = {
     "--preset": ["u-shape", "hairpin", "nope"],
     "--spacing": ["uniform", "nope"],
     "--ic": ["paper", "random", "nope"],
+    "--method": ["rodas4", "rodas5", "nope"],
 }
 
 

@@ -90,8 +90,9 @@ def test_onset_and_speed_constant_fitted_from_simulations():
     assert abs(C_fit / C_QUOTED - 1) > 0.02  # the quoted 14.676 is not the onset constant
 
 
-def u_speed(n: int, rtol: float = 1e-6) -> float:
-    ds = sf.simulate(sf.Params(alpha=50.0), 1.0, n_out=5, grid=sf.Grid(n), settings=sf.SolverSettings(rtol=rtol, atol=rtol * 1e-3))
+def u_speed(n: int, rtol: float = 1e-6, method: str = "rodas5") -> float:
+    settings = sf.SolverSettings(rtol=rtol, atol=rtol * 1e-3, method=method)
+    ds = sf.simulate(sf.Params(alpha=50.0), 1.0, n_out=5, grid=sf.Grid(n), settings=settings)
     return sf.summary(ds)["speed_mean"]
 
 
@@ -145,3 +146,29 @@ def test_initial_condition_as_callables_equals_arrays_and_the_paper_default():
     default = sf.simulate(sf.Params(alpha=50.0), 0.05, n_out=5, grid=grid)
     np.testing.assert_array_equal(from_callables["Pi"].values, from_arrays["Pi"].values)
     np.testing.assert_array_equal(from_callables["Pi"].values, default["Pi"].values)
+
+
+@pytest.mark.parametrize("method, order", [("rodas4", 4), ("rodas5", 5)])
+def test_time_stepper_converges_at_its_design_order(method, order):
+    """Fixed steps (the error test switched off by loose tolerances) on a rod with O(1) stiffnesses
+    and drags, all activities on: the error at t = 0.5 against a tight adaptive reference falls
+    like h^order (RODAS4 still approaches 4 from above at these steps)."""
+    params = sf.Params(kT_par=1, kT_perp=1, kR_par=1, kR_perp=1, gT=1, gR=1, alpha=3, beta=1, delta=2, eps=0.5)
+    grid = sf.Grid(8)
+    y0 = 0.2 * np.random.default_rng(0).standard_normal(grid.n_unknowns)
+    t_out = np.array([0.0, 0.5])
+    reference = integrate(params, grid, y0, t_out, sf.SolverSettings(rtol=1e-13, atol=1e-15)).Y[-1]
+    errors = []
+    for steps in (256, 512, 1024):
+        h = 0.5 / steps
+        loose = sf.SolverSettings(rtol=0.1, atol=1.0, h0=0.999 * h, h_max=h, h_min=1e-16, method=method)
+        traj = integrate(params, grid, y0, t_out, loose)
+        assert (traj.stats["n_steps"], traj.stats["n_rejected"]) == (steps, 0)
+        errors.append(np.abs(traj.Y[-1] - reference).max())
+    observed = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all((observed > order - 0.3) & (observed < order + 0.6)), observed
+
+
+def test_both_methods_agree_on_the_u_shape_speed():
+    speeds = [u_speed(50, method=m) for m in ("rodas4", "rodas5")]
+    assert speeds[0] == pytest.approx(speeds[1], rel=1e-6)

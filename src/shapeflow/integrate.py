@@ -1,7 +1,7 @@
 """Stiff time integration of the shape-space system: settings, output schedule, failures.
 
 :func:`integrate` advances the interior state y of :mod:`shapeflow.dynamics` with the
-compiled RODAS4 stepper (:mod:`shapeflow.rodas`) from one output time to the next,
+compiled Rosenbrock stepper (:mod:`shapeflow.rodas`, RODAS5 by default) from one output time to the next,
 calling an optional ``progress(t)`` every ``chunk`` outputs. A failing solver raises
 :class:`SolverFailure`, which carries the trajectory computed so far.
 """
@@ -47,6 +47,7 @@ class SolverSettings:
     max_strain: largest |h - e1| component accepted at an output (beyond it the harmonic
         elasticity of the model is meaningless and the run stops as failed).
     chunk: outputs between progress reports.
+    method: the Rosenbrock method, one of :data:`shapeflow.rodas.METHODS`.
     """
 
     rtol: float = 1e-6
@@ -57,6 +58,7 @@ class SolverSettings:
     max_steps: int = 5_000_000
     max_strain: float = 0.5
     chunk: int = 20
+    method: str = "rodas5"
 
     def __post_init__(self) -> None:
         for name in ("rtol", "atol", "h0", "h_max", "h_min", "max_strain"):
@@ -73,6 +75,8 @@ class SolverSettings:
             raise ParameterError(f"h_max={self.h_max} must be > 0")
         if not (np.isfinite(self.h_min) and 0 < self.h_min < self.h0):
             raise ParameterError(f"h_min={self.h_min} must be in (0, h0={self.h0})")
+        if self.method not in rodas.METHODS:
+            raise ParameterError(f"method={self.method!r} is not known; allowed: {', '.join(rodas.METHODS)}")
         if not (np.isfinite(self.max_strain) and self.max_strain > 0):
             raise ParameterError(f"max_strain={self.max_strain} must be finite and > 0")
 
@@ -236,11 +240,16 @@ def _warm_up() -> None:
         work = table.at(0.0)
         rodas.advance(
             y.copy(), f.copy(), 0.0, 1e-6, 1e-5, work, table.rows, table.knots, table.poly, grid.dm, grid.dn,
-            1e-6, 1e-9, math.inf, 1e-14, 100, stats, np.zeros(2), *StepRecord(4).buffers(),
+            1e-6, 1e-9, math.inf, 1e-14, 100, stats, np.zeros(2), *StepRecord(4).buffers(), *_method(rodas.RODAS4),
         )  # fmt: skip
 
 
-def _stats(state: StepperState, t: float) -> dict[str, object]:
+def _method(tableau: rodas.Tableau) -> tuple:
+    """The trailing arguments of :func:`shapeflow.rodas.advance` for a method."""
+    return tableau.gamma, tableau.a, tableau.C, tableau.c, tableau.d, tableau.order
+
+
+def _stats(state: StepperState, t: float, tableau: rodas.Tableau) -> dict[str, object]:
     st = state.stats
     return {
         "solver_wall_s": state.wall_s,
@@ -252,7 +261,7 @@ def _stats(state: StepperState, t: float) -> dict[str, object]:
         "n_solves": int(st[rodas.S_SOLVE]),
         "last_step": state.h,
         "t_reached": t,
-        "method": "RODAS4 (Rosenbrock 4(3), analytic block-tridiagonal Jacobian)",
+        "method": f"{tableau.name} (Rosenbrock {tableau.order}({tableau.order - 1}), analytic block-tridiagonal Jacobian)",
     }
 
 
@@ -299,6 +308,8 @@ def integrate(
         Y[: state.i_out] = done
         y = Y[state.i_out - 1].copy()
     _warm_up()
+    tableau = rodas.METHODS[settings.method]
+    method = _method(tableau)
     t = float(t_out[state.i_out - 1])
     coef = table.at(t)  # working copy: the stepper rewrites its time-dependent rows
     f = rhs(y, coef, grid.dm, grid.dn)
@@ -309,7 +320,7 @@ def integrate(
 
     def partial(status: str, message: str) -> Trajectory:
         i = state.i_out
-        return Trajectory(t_out[:i].copy(), Y[:i].copy(), t_out, state, _stats(state, t), status, message, record)
+        return Trajectory(t_out[:i].copy(), Y[:i].copy(), t_out, state, _stats(state, t, tableau), status, message, record)
 
     while state.i_out < t_out.size:
         start = time.perf_counter()
@@ -320,7 +331,7 @@ def integrate(
             status, t, state.h = rodas.advance(
                 y, f, t, state.h, float(t_out[state.i_out]), coef, table.rows, table.knots, table.poly,
                 grid.dm, grid.dn, settings.rtol, settings.atol, settings.h_max, settings.h_min,
-                settings.max_steps, state.stats, state.ctrl, *record.buffers(),
+                settings.max_steps, state.stats, state.ctrl, *record.buffers(), *method,
             )  # fmt: skip
         state.wall_s += time.perf_counter() - start
         if status != rodas.OK:
@@ -338,7 +349,7 @@ def integrate(
         if next_checkpoint is not None and t >= next_checkpoint * (1 - 1e-12) and state.i_out < t_out.size:
             checkpoint(partial(INTERRUPTED, f"checkpoint at t={t:.6g}; resume to continue"))
             next_checkpoint = (np.floor(t / checkpoint_every * (1 + 1e-12)) + 1) * checkpoint_every
-    return Trajectory(t_out.copy(), Y, t_out, state, _stats(state, t), record=record)
+    return Trajectory(t_out.copy(), Y, t_out, state, _stats(state, t, tableau), record=record)
 
 
 def _failure(partial: Callable[[str, str], Trajectory], status: str, message: str) -> tuple[str, Trajectory]:

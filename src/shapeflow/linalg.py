@@ -1,8 +1,16 @@
 """Block-tridiagonal solver (block Thomas algorithm, partial pivoting inside each block).
 
 Matrices are given by three block diagonals ``lower, diag, upper`` of shape (n, 6, 6);
-``lower[0]`` and ``upper[n-1]`` are ignored. The factorisation overwrites its own
-arrays only: the inputs are left untouched.
+``lower[0]`` and ``upper[n-1]`` are ignored. The factorisation writes only its own
+output arrays: the inputs are left untouched.
+
+Factorisation: with S_0 = diag[0] and S_i = diag[i] - lower[i] Uc[i-1], each pivot block is
+inverted (LU with partial pivoting), Dinv[i] = S_i^{-1}, and the off-diagonal blocks are
+scaled by it, Lc[i] = Dinv[i] lower[i], Uc[i] = Dinv[i] upper[i]. A solve is then three
+sweeps of 6x6 matrix-vector products: z_i = Dinv[i] b_i for all i (independent), z_i -=
+Lc[i] z_{i-1} (forward), x_i = z_i - Uc[i] x_{i+1} (backward), so that the two sequential
+sweeps each carry one product per block. The solves dominate a Rosenbrock step (one per
+stage), which is what this layout is for.
 """
 
 from __future__ import annotations
@@ -16,124 +24,124 @@ BLOCK = 6
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _lu_inplace(A, piv):
-    """LU with partial pivoting of a small dense block A (b, b), in place. Returns False if singular."""
+    """LU with partial pivoting of A (6, 6) in place: unit-lower L below the diagonal, U on and
+    above it, with the reciprocals of U's diagonal stored on it; piv[k]: the row swapped with
+    row k at step k. Returns False if A is singular or not finite."""
     b = BLOCK
     for k in range(b):
         p = k
         amax = abs(A[k, k])
-        for i in range(k + 1, b):
-            if abs(A[i, k]) > amax:
-                amax = abs(A[i, k])
-                p = i
+        for r in range(k + 1, b):
+            a = abs(A[r, k])
+            if a > amax:
+                amax = a
+                p = r
         piv[k] = p
-        if amax == 0.0 or not np.isfinite(amax):
+        if not (amax > 0.0 and amax < np.inf):
             return False
         if p != k:
-            for j in range(b):
-                tmp = A[k, j]
-                A[k, j] = A[p, j]
-                A[p, j] = tmp
+            for c in range(b):
+                tmp = A[k, c]
+                A[k, c] = A[p, c]
+                A[p, c] = tmp
         inv = 1.0 / A[k, k]
-        for i in range(k + 1, b):
-            A[i, k] *= inv
-            lik = A[i, k]
-            if lik != 0.0:
-                for j in range(k + 1, b):
-                    A[i, j] -= lik * A[k, j]
+        A[k, k] = inv
+        for r in range(k + 1, b):
+            lrk = A[r, k] * inv
+            A[r, k] = lrk
+            for c in range(k + 1, b):
+                A[r, c] -= lrk * A[k, c]
     return True
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _lu_solve_mat(LU, piv, X):
-    """Solve in place LU X = P B for a block of columns X (b, m)."""
+def _inverse_into(LU, piv, Dinv, i):
+    """Dinv[i] = A^{-1} from the factors of :func:`_lu_inplace`."""
     b = BLOCK
-    m = X.shape[1]
+    for r in range(b):
+        for c in range(b):
+            Dinv[i, r, c] = 1.0 if r == c else 0.0
     for k in range(b):
         p = piv[k]
         if p != k:
-            for j in range(m):
-                tmp = X[k, j]
-                X[k, j] = X[p, j]
-                X[p, j] = tmp
-    for i in range(b):
-        for j in range(i):
-            lij = LU[i, j]
-            if lij != 0.0:
-                for c in range(m):
-                    X[i, c] -= lij * X[j, c]
-    for i in range(b - 1, -1, -1):
-        inv = 1.0 / LU[i, i]
-        for j in range(i + 1, b):
-            uij = LU[i, j]
-            if uij != 0.0:
-                for c in range(m):
-                    X[i, c] -= uij * X[j, c]
-        for c in range(m):
-            X[i, c] *= inv
+            for c in range(b):
+                tmp = Dinv[i, k, c]
+                Dinv[i, k, c] = Dinv[i, p, c]
+                Dinv[i, p, c] = tmp
+    for r in range(1, b):
+        for k in range(r):
+            a = LU[r, k]
+            for c in range(b):
+                Dinv[i, r, c] -= a * Dinv[i, k, c]
+    for r in range(b - 1, -1, -1):
+        for k in range(r + 1, b):
+            a = LU[r, k]
+            for c in range(b):
+                Dinv[i, r, c] -= a * Dinv[i, k, c]
+        d = LU[r, r]
+        for c in range(b):
+            Dinv[i, r, c] *= d
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _scaled_into(Dinv, M, out, i):
+    """out[i] = Dinv[i] M[i]."""
+    b = BLOCK
+    for r in range(b):
+        for c in range(b):
+            s = 0.0
+            for k in range(b):
+                s += Dinv[i, r, k] * M[i, k, c]
+            out[i, r, c] = s
 
 
 @njit(cache=True, error_model="numpy")
-def bt_factor(lower, diag, upper, Dinv, Uc, work, piv):
-    """Factor the block-tridiagonal matrix (block Thomas with explicit pivot-block inverses).
-
-    D_i = diag[i] - lower[i] Uc[i-1], Dinv[i] = D_i^{-1} (by LU with partial pivoting),
-    Uc[i] = Dinv[i] upper[i]; Dinv, Uc (n, 6, 6); work (6, 6) and piv (6,) are scratch.
-    Returns False if a pivot block is singular or non-finite.
-    """
+def bt_factor(lower, diag, upper, Dinv, Lc, Uc, work, piv):
+    """Factor the block-tridiagonal matrix into Dinv, Lc, Uc (n, 6, 6) (see the module text);
+    work (6, 6) and piv (6,) int64 are scratch. Returns False if a pivot block is singular or
+    not finite."""
     n = diag.shape[0]
     b = BLOCK
     for i in range(n):
-        work[:, :] = diag[i]
-        if i > 0:
-            L = lower[i]
-            U = Uc[i - 1]
-            for r in range(b):
-                for k in range(b):
-                    a = L[r, k]
-                    for c in range(b):
-                        work[r, c] -= a * U[k, c]
+        for r in range(b):
+            for c in range(b):
+                s = diag[i, r, c]
+                if i > 0:
+                    for k in range(b):
+                        s -= lower[i, r, k] * Uc[i - 1, k, c]
+                work[r, c] = s
         if not _lu_inplace(work, piv):
             return False
-        D = Dinv[i]
-        D[:, :] = 0.0
-        for r in range(b):
-            D[r, r] = 1.0
-        _lu_solve_mat(work, piv, D)
+        _inverse_into(work, piv, Dinv, i)
+        if i > 0:
+            _scaled_into(Dinv, lower, Lc, i)
         if i < n - 1:
-            Up = upper[i]
-            C = Uc[i]
-            for r in range(b):
-                for c in range(b):
-                    C[r, c] = 0.0
-                for k in range(b):
-                    a = D[r, k]
-                    for c in range(b):
-                        C[r, c] += a * Up[k, c]
+            _scaled_into(Dinv, upper, Uc, i)
     return True
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _subtract_product(M, i, x, o, src):
+    """x[o:o+6] -= M[i] x[src:src+6] (the two ranges do not overlap)."""
+    z0, z1, z2, z3, z4, z5 = x[src], x[src + 1], x[src + 2], x[src + 3], x[src + 4], x[src + 5]
+    for r in range(BLOCK):
+        x[o + r] -= M[i, r, 0] * z0 + M[i, r, 1] * z1 + M[i, r, 2] * z2 + M[i, r, 3] * z3 + M[i, r, 4] * z4 + M[i, r, 5] * z5
+
+
 @njit(cache=True, error_model="numpy")
-def bt_solve(lower, Dinv, Uc, x, tmp):
-    """Solve A x = rhs in place (x holds rhs on entry, (n*6,)); tmp (6,) is scratch."""
+def bt_solve(Dinv, Lc, Uc, x):
+    """Solve A x = rhs in place (x holds rhs on entry, (n*6,)) with the factors of bt_factor."""
     n = Dinv.shape[0]
     b = BLOCK
     for i in range(n):
         o = i * b
+        z0, z1, z2, z3, z4, z5 = x[o], x[o + 1], x[o + 2], x[o + 3], x[o + 4], x[o + 5]
         for r in range(b):
-            s = x[o + r]
-            if i > 0:
-                for k in range(b):
-                    s -= lower[i, r, k] * x[o - b + k]
-            tmp[r] = s
-        for r in range(b):
-            s = 0.0
-            for k in range(b):
-                s += Dinv[i, r, k] * tmp[k]
-            x[o + r] = s
+            x[o + r] = (
+                Dinv[i, r, 0] * z0 + Dinv[i, r, 1] * z1 + Dinv[i, r, 2] * z2
+                + Dinv[i, r, 3] * z3 + Dinv[i, r, 4] * z4 + Dinv[i, r, 5] * z5
+            )  # fmt: skip
+    for i in range(1, n):
+        _subtract_product(Lc, i, x, i * b, (i - 1) * b)
     for i in range(n - 2, -1, -1):
-        o = i * b
-        for r in range(b):
-            s = 0.0
-            for k in range(b):
-                s += Uc[i, r, k] * x[o + b + k]
-            x[o + r] -= s
+        _subtract_product(Uc, i, x, i * b, (i + 1) * b)
