@@ -20,6 +20,7 @@ from typer.testing import CliRunner
 from shapeflow import cli_profiles, dynamics, examples, stability
 from shapeflow.coefficients import Expression, ExpressionError, Profiles
 from shapeflow.grid import Grid
+from shapeflow.integrate import SolverSettings
 from shapeflow.model import ParameterError, Params
 from shapeflow.simulate import simulate
 from shapeflow.stability_profiles import profile_modes, profile_spectrum, profile_threshold
@@ -299,9 +300,15 @@ def test_beta_pulses_turn_the_swimmer_antisymmetrically_and_monotonically(turns)
 
 
 def test_the_turn_does_not_depend_on_when_the_pulse_comes(turns):
+    """Same pulse at t = 0.1 and t = 0.2: equal turns, to well below the angle itself (both runs at
+    rtol = 1e-8, so that the integration error of each, ~1e-8 relative, does not mask a difference)."""
     i = int(np.argmax(turns.strengths))
-    later = examples.pulse_turns(strengths=(turns.strengths[i],), start=0.2, t_end=0.9)
-    assert later.angles[0] == pytest.approx(turns.angles[i], rel=1e-6)
+    tight = SolverSettings(rtol=1e-8, atol=1e-11)
+    strength = (turns.strengths[i],)
+    early = examples.pulse_turns(strengths=strength, settings=tight)
+    later = examples.pulse_turns(strengths=strength, start=0.2, t_end=0.9, settings=tight)
+    assert early.angles[0] == pytest.approx(turns.angles[i], rel=1e-4)
+    assert later.angles[0] == pytest.approx(early.angles[0], rel=1e-6)
 
 
 @pytest.mark.slow

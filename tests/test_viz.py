@@ -118,15 +118,17 @@ def test_u_shape_kymograph_is_constant_in_t_after_the_transient(u_run):
 
 
 def test_midpoint_traces_oscillate_on_the_limit_cycle_and_not_on_the_u_shape(u_run, cycle_run):
-    """The Pi2 line of the midpoint traces crosses its mean many times on the limit cycle only."""
+    """The Pi2 line of the midpoint traces swings about its mean on the limit cycle; on the steady
+    U-shape it is flat (to round-off) over the second half of the run."""
 
-    def crossings(ds) -> int:
-        ax = plot.midpoint_traces(ds)
-        y = ax.lines[0].get_ydata()[len(ds["t"]) // 2 :]
-        return int(np.sum(np.diff(np.sign(y - y.mean())) != 0))
+    def second_half(ds) -> np.ndarray:
+        y = plot.midpoint_traces(ds).lines[0].get_ydata()
+        return y[len(ds["t"]) // 2 :]
 
-    assert crossings(cycle_run[0]) >= 10
-    assert crossings(u_run[0]) <= 2
+    cycle, u = second_half(cycle_run[0]), second_half(u_run[0])
+    assert int(np.sum(np.diff(np.sign(cycle - cycle.mean())) != 0)) >= 10
+    assert np.ptp(cycle) > 0.1 * np.abs(cycle).max()
+    assert np.ptp(u) < 1e-8 * np.abs(u).max()
 
 
 def test_pca_projection_of_the_limit_cycle_is_a_closed_loop(cycle_run):
