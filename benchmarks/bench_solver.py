@@ -2,7 +2,9 @@
 
 Baseline (measured in the same run): scipy's BDF (the solver of ``solve_ivp(method="BDF")``) with the numpy
 right-hand side (``dynamics.rhs_numpy``) and a finite-difference Jacobian restricted to the
-block-tridiagonal ``jac_sparsity``. shapeflow: compiled RODAS4 with the analytic Jacobian.
+block-tridiagonal ``jac_sparsity``. shapeflow: the compiled Rosenbrock steppers with the analytic
+Jacobian, each method of ``shapeflow.rodas.METHODS``; ``shapeflow`` in the JSON is the default
+method (``SolverSettings().method``), ``methods`` holds all of them.
 
 Prints a table and writes JSON (default benchmarks/results/solver.json). Medians of
 ``--repeats`` runs (default 3). Usage::
@@ -28,7 +30,7 @@ from scipy.integrate import BDF
 from scipy.linalg import lapack
 
 import shapeflow as sf
-from shapeflow import dynamics, initial
+from shapeflow import dynamics, initial, rodas
 from shapeflow.integrate import integrate, output_times
 
 CASES = {"u-shape": (0.5, 200), "limit-cycle": (0.5, 2000), "chaos": (0.1, 200)}
@@ -36,9 +38,12 @@ N, RTOL, ATOL = 100, 1e-6, 1e-9
 
 
 def period(t: np.ndarray, signal: np.ndarray) -> float | None:
-    """Mean spacing of upward zero crossings of signal - mean over the second half of the run."""
+    """Mean spacing of upward zero crossings of signal - mean over the second half of the run;
+    None for a signal that is flat there (a steady state: its crossings are round-off)."""
     keep = t >= t[0] + 0.5 * (t[-1] - t[0])
     t, x = t[keep], signal[keep] - signal[keep].mean()
+    if np.ptp(x) <= 1e-6 * np.abs(signal[keep]).max():
+        return None
     i = np.flatnonzero((x[:-1] < 0) & (x[1:] >= 0))
     if i.size < 3:
         return None
@@ -53,8 +58,8 @@ def observables(grid: sf.Grid, params: sf.Params, t: np.ndarray, Y: np.ndarray) 
     return {"speed": float(np.linalg.norm(v, axis=1).mean()), "period": period(t, mid)}
 
 
-def run_shapeflow(params: sf.Params, grid: sf.Grid, t_out: np.ndarray) -> dict:
-    traj = integrate(params, grid, initial.paper(grid), t_out, sf.SolverSettings(rtol=RTOL, atol=ATOL))
+def run_shapeflow(params: sf.Params, grid: sf.Grid, t_out: np.ndarray, method: str) -> dict:
+    traj = integrate(params, grid, initial.paper(grid), t_out, sf.SolverSettings(rtol=RTOL, atol=ATOL, method=method))
     s = traj.stats
     return {
         "wall_s": s["solver_wall_s"],
@@ -141,6 +146,16 @@ def median_of(runs: list[dict]) -> dict:
     return out
 
 
+def compare(ours: dict, base: dict, ref: float) -> dict:
+    """Speed-up, cost per step and the agreement of the observables with the baseline."""
+    per_step = ours["wall_s"] / ours["steps"]
+    row = {"speedup": base["wall_s"] / ours["wall_s"], "us_per_step": 1e6 * per_step, "per_step_vs_reference": per_step / ref}
+    if ours["period"] and base["period"]:
+        row["period_rel_diff"] = abs(ours["period"] / base["period"] - 1)
+    row["speed_rel_diff"] = abs(ours["speed"] / base["speed"] - 1)
+    return row
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
@@ -162,36 +177,41 @@ def main() -> None:
         t_end, n_out = CASES[case]
         params = sf.Params.preset(case)
         t_out = output_times(t_end, n_out)
-        ours = median_of([run_shapeflow(params, grid, t_out) for _ in range(args.repeats)])
-        base = median_of([run_baseline(params, grid, t_out) for _ in range(args.repeats)])
-        per_step = ours["wall_s"] / ours["steps"]
-        row = {
+        runs: dict[str, list[dict]] = {"baseline": [], **{m: [] for m in rodas.METHODS}}
+        for _ in range(args.repeats):  # interleaved, so that a change in machine load hits all alike
+            runs["baseline"].append(run_baseline(params, grid, t_out))
+            for method in rodas.METHODS:
+                runs[method].append(run_shapeflow(params, grid, t_out, method))
+        base = median_of(runs["baseline"])
+        methods = {}
+        for method in rodas.METHODS:
+            ours = median_of(runs[method])
+            methods[method] = {**ours, **compare(ours, base, ref)}
+            print(f"{case} {method}: {ours['wall_s']:.3g} s vs baseline {base['wall_s']:.3g} s", file=sys.stderr)
+        default = methods[sf.SolverSettings().method]
+        results["cases"][case] = {
             "t_end": t_end,
-            "shapeflow": ours,
+            "method": sf.SolverSettings().method,
+            "shapeflow": {k: default[k] for k in ("wall_s", "steps", "rhs", "jac", "speed", "period", "wall_s_all")},
             "baseline": base,
-            "speedup": base["wall_s"] / ours["wall_s"],
-            "us_per_step": 1e6 * per_step,
-            "per_step_vs_reference": per_step / ref,
+            **{k: default[k] for k in ("speedup", "us_per_step", "per_step_vs_reference", "period_rel_diff", "speed_rel_diff") if k in default},
+            "methods": {m: {k: v for k, v in r.items() if k != "wall_s_all"} for m, r in methods.items()},
         }
-        if ours["period"] and base["period"]:
-            row["period_rel_diff"] = abs(ours["period"] / base["period"] - 1)
-        row["speed_rel_diff"] = abs(ours["speed"] / base["speed"] - 1)
-        results["cases"][case] = row
-        print(f"{case}: done ({ours['wall_s']:.3g} s vs baseline {base['wall_s']:.3g} s)", file=sys.stderr)
 
     print(f"cold compile (first run, empty cache): {results['cold_compile_s']:.1f} s")
     print(f"reference step (dgbtrf + one rhs): {1e6 * ref:.0f} us")
-    header = f"{'case':>12} {'ours s':>8} {'base s':>8} {'speedup':>8} {'steps':>7} {'rhs':>8} {'jac':>6} {'base rhs':>8} {'base jac':>8} {'us/step':>8} {'x ref':>6} {'speed':>9} {'period':>10} {'d period':>9}"
+    header = f"{'case':>12} {'method':>7} {'ours s':>8} {'base s':>8} {'speedup':>8} {'steps':>7} {'rhs':>8} {'jac':>6} {'base steps':>10} {'base rhs':>8} {'base jac':>8} {'us/step':>8} {'x ref':>6} {'speed':>9} {'period':>10} {'d period':>9}"
     print(header)
     for case, r in results["cases"].items():
-        o, b = r["shapeflow"], r["baseline"]
-        period_text = f"{o['period']:.6g}" if o["period"] else "-"
-        dp = f"{r['period_rel_diff']:.1e}" if "period_rel_diff" in r else "-"
-        print(
-            f"{case:>12} {o['wall_s']:8.3f} {b['wall_s']:8.2f} {r['speedup']:8.1f} {o['steps']:7.0f} {o['rhs']:8.0f} "
-            f"{o['jac']:6.0f} {b['rhs']:8.0f} {b['jac']:8.0f} {r['us_per_step']:8.0f} {r['per_step_vs_reference']:6.2f} "
-            f"{o['speed']:9.5g} {period_text:>10} {dp:>9}"
-        )
+        b = r["baseline"]
+        for method, o in r["methods"].items():
+            period_text = f"{o['period']:.6g}" if o["period"] else "-"
+            dp = f"{o['period_rel_diff']:.1e}" if "period_rel_diff" in o else "-"
+            print(
+                f"{case:>12} {method:>7} {o['wall_s']:8.3f} {b['wall_s']:8.2f} {o['speedup']:8.1f} {o['steps']:7.0f} {o['rhs']:8.0f} "
+                f"{o['jac']:6.0f} {b['steps']:10.0f} {b['rhs']:8.0f} {b['jac']:8.0f} {o['us_per_step']:8.0f} {o['per_step_vs_reference']:6.2f} "
+                f"{o['speed']:9.5g} {period_text:>10} {dp:>9}"
+            )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2))
     print(f"wrote {args.out}")

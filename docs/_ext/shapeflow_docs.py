@@ -46,7 +46,7 @@ GROUPS: list[tuple[str, str, list[str]]] = [
     ("The physics", "The shape-space right-hand side and its analytic Jacobian.", ["dynamics"]),
     (
         "Time integration",
-        "Block-tridiagonal LU, the compiled RODAS4 stepper, output schedule and failures, the one-call API.",
+        "Block-tridiagonal LU, the compiled Rosenbrock steppers (RODAS5, RODAS4), output schedule and failures, the one-call API.",
         ["linalg", "rodas", "integrate", "simulate"],
     ),
     ("Run files", "xarray Datasets on disk: layout, checksums, provenance.", ["io"]),
