@@ -35,6 +35,7 @@ from shapeflow.integrate import integrate, output_times
 
 CASES = {"u-shape": (0.5, 200), "limit-cycle": (0.5, 2000), "chaos": (0.1, 200)}
 N, RTOL, ATOL = 100, 1e-6, 1e-9
+DEFAULT_METHOD = sf.SolverSettings().method
 
 
 def period(t: np.ndarray, signal: np.ndarray) -> float | None:
@@ -188,10 +189,10 @@ def main() -> None:
             ours = median_of(runs[method])
             methods[method] = {**ours, **compare(ours, base, ref)}
             print(f"{case} {method}: {ours['wall_s']:.3g} s vs baseline {base['wall_s']:.3g} s", file=sys.stderr)
-        default = methods[sf.SolverSettings().method]
+        default = methods[DEFAULT_METHOD]
         results["cases"][case] = {
             "t_end": t_end,
-            "method": sf.SolverSettings().method,
+            "method": DEFAULT_METHOD,
             "shapeflow": {k: default[k] for k in ("wall_s", "steps", "rhs", "jac", "speed", "period", "wall_s_all")},
             "baseline": base,
             **{k: default[k] for k in ("speedup", "us_per_step", "per_step_vs_reference", "period_rel_diff", "speed_rel_diff") if k in default},

@@ -116,7 +116,9 @@ def run(
     spacing: Annotated[str, typer.Option(help="Grid spacing: uniform or clustered.")] = "uniform",
     rtol: Annotated[float, typer.Option(help="Relative tolerance.")] = 1e-6,
     atol: Annotated[float, typer.Option(help="Absolute tolerance.")] = 1e-9,
-    method: Annotated[str, typer.Option(help="Time stepper: rodas5 (order 5, default) or rodas4.")] = "rodas5",
+    method: Annotated[
+        Optional[str], typer.Option(help="Time stepper: rodas5 (order 5) or rodas4 [default: SolverSettings().method].")
+    ] = None,
     t_end: Annotated[float, typer.Option(help="Final time [T].")] = 0.5,
     n_out: Annotated[Optional[int], typer.Option(help="Number of output intervals (default 200).")] = None,
     dt_out: Annotated[Optional[float], typer.Option(help="Output interval [T] (instead of --n-out).")] = None,
@@ -161,7 +163,7 @@ def run(
         numbers, profiles = _split_activities({"alpha": alpha, "beta": beta, "delta": delta, "eps": eps}, profile or [])
         params = Params.preset(preset, **numbers) if preset else Params(**numbers)
         grid = Grid(n=n, spacing=spacing)
-        settings = SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps, method=method)
+        settings = SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps, **({} if method is None else {"method": method}))
         if not (math.isfinite(t_end) and t_end > 0):
             raise ParameterError(f"t_end={t_end} must be finite and > 0")
         out = Path("run.nc") if out is None else out

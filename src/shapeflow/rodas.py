@@ -255,8 +255,7 @@ def advance(
             for i in range(s):
                 k = K[i]
                 if i == 0:
-                    for j in range(n):
-                        k[j] = f0[j] + (h * d[0]) * ft[j]
+                    k[:] = f0
                 else:
                     ys[:] = y
                     for m in range(i):
@@ -267,14 +266,14 @@ def advance(
                                 ys[j] += am * km[j]
                     coef_at(t + c[i] * h, coef, rows, knots, poly)
                     rhs_into(ys, coef, dm, dn, V, k)
-                    if timed:
-                        for j in range(n):
-                            k[j] += (h * d[i]) * ft[j]
-                    for m in range(i):
-                        cm = C[i, m] / h
-                        km = K[m]
-                        for j in range(n):
-                            k[j] += cm * km[j]
+                if timed:
+                    for j in range(n):
+                        k[j] += (h * d[i]) * ft[j]
+                for m in range(i):
+                    cm = C[i, m] / h
+                    km = K[m]
+                    for j in range(n):
+                        k[j] += cm * km[j]
                 bt_solve(Dinv, Lc, Uc, k)
             for j in range(n):  # stiffly accurate: the last stage's point plus its increment
                 ys[j] += K[s - 1, j]
