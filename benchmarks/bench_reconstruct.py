@@ -1,8 +1,8 @@
 """Benchmark: reconstruction in physical space of a 2000-frame trajectory on N = 100 intervals.
 
-Times :func:`shapeflow.reconstruct.reconstruct_dataset` (both schemes, default spline V0) on a
+Times :func:`shapeflow.analysis.reconstruct.reconstruct_dataset` (both schemes, default spline V0) on a
 simulated U-shape run (alpha = 50, t_end = 0.5, 2000 saved frames, 101 nodes), and the
-observables of :func:`~shapeflow.reconstruct.reconstruction_summary` on its result. Target:
+observables of :func:`~shapeflow.analysis.reconstruct.reconstruction_summary` on its result. Target:
 reconstruction under 1 s (median of ``--repeats``, default 5). Prints a table and writes JSON
 (default benchmarks/results/reconstruct.json). Usage::
 
@@ -21,7 +21,11 @@ from collections.abc import Callable
 from pathlib import Path
 
 import shapeflow as sf
-from shapeflow.reconstruct import SCHEMES, reconstruct_dataset, reconstruction_summary
+from shapeflow.analysis.reconstruct import (
+    SCHEMES,
+    reconstruct_dataset,
+    reconstruction_summary,
+)
 
 N, FRAMES, T_END, TARGET_S = 100, 2000, 0.5, 1.0
 

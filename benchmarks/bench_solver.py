@@ -3,7 +3,7 @@
 Baseline (measured in the same run): scipy's BDF (the solver of ``solve_ivp(method="BDF")``) with the numpy
 right-hand side (``dynamics.rhs_numpy``) and a finite-difference Jacobian restricted to the
 block-tridiagonal ``jac_sparsity``. shapeflow: the compiled Rosenbrock steppers with the analytic
-Jacobian, each method of ``shapeflow.rodas.METHODS``; ``shapeflow`` in the JSON is the default
+Jacobian, each method of ``shapeflow.numerics.rodas.METHODS``; ``shapeflow`` in the JSON is the default
 method (``SolverSettings().method``), ``methods`` holds all of them.
 
 Prints a table and writes JSON (default benchmarks/results/solver.json). Medians of
@@ -30,8 +30,10 @@ from scipy.integrate import BDF
 from scipy.linalg import lapack
 
 import shapeflow as sf
-from shapeflow import dynamics, initial, rodas
-from shapeflow.integrate import integrate, output_times
+from shapeflow.model import dynamics, initial
+from shapeflow.numerics import rodas
+from shapeflow.numerics.stepping import output_times
+from shapeflow.solve.integrate import integrate
 
 CASES = {"u-shape": (0.5, 200), "limit-cycle": (0.5, 2000), "chaos": (0.1, 200)}
 N, RTOL, ATOL = 100, 1e-6, 1e-9

@@ -1,10 +1,10 @@
-"""Benchmark: slow-manifold stability analysis (shapeflow.stability).
+"""Benchmark: slow-manifold stability analysis (shapeflow.solve.stability).
 
 Times, as the median of ``--repeats`` (default 5, at least 5):
 
 - one spectrum at the default Galerkin size, complex mu, nu (target < 5 ms) and real mu, nu;
 - the thresholds (alpha_c, alpha_S, delta_c, three U-modes), the exceptional point, one Hopf point;
-- the full boundary figure: :func:`~shapeflow.stability.stability_boundaries` plus drawing and
+- the full boundary figure: :func:`~shapeflow.solve.stability.stability_boundaries` plus drawing and
   saving Fig. 3(g) (target < 30 s);
 - the full-model comparison at stiffness ratio 1e4 (three grids, shift-invert ARPACK).
 
@@ -26,9 +26,9 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from shapeflow import stability
-from shapeflow.model import Params
-from shapeflow.stability_plots import boundaries_figure
+from shapeflow.model.params import Params
+from shapeflow.solve import stability
+from shapeflow.viz.stability_plots import boundaries_figure
 
 SPECTRUM_TARGET_S, FIGURE_TARGET_S = 5e-3, 30.0
 

@@ -30,8 +30,12 @@ import tempfile
 import time
 from pathlib import Path
 
-from shapeflow import sweep as sw
-from shapeflow.phase_plots import class_counts, phase_diagram_figure, stability_curves
+from shapeflow.sweep import driver as sw
+from shapeflow.viz.phase_plots import (
+    class_counts,
+    phase_diagram_figure,
+    stability_curves,
+)
 
 GRID = {"alpha": "40:120:17", "beta": "0:6:13"}
 TINY = sw.SweepSettings(t_end=0.01, n=16, n_out=10)

@@ -23,7 +23,7 @@ import shapeflow
 project = "shapeflow"
 author = "the shapeflow developers"
 copyright = "the shapeflow developers"
-release = shapeflow.__version__  # the single source: shapeflow/__init__.py
+release = shapeflow.__version__  # the single source: shapeflow/_version.py
 version = release
 
 # -- Extensions ---------------------------------------------------------------

@@ -13,10 +13,11 @@ import pytest
 import xarray as xr
 
 import shapeflow as sf
-from shapeflow import attractors as at
-from shapeflow import dynamics, initial, stability
-from shapeflow.io import coefficients_of
-from shapeflow.model import ParameterError
+from shapeflow.analysis import attractors as at
+from shapeflow.io.runfile import coefficients_of
+from shapeflow.model import dynamics, initial
+from shapeflow.model.params import ParameterError
+from shapeflow.solve import stability
 
 STEADY = {"straight": ("straight", 0.5), "u-shape": ("fixed_point", 0.5), "hairpin": ("fixed_point", 0.6)}
 
@@ -49,7 +50,7 @@ def rotated(Pi: np.ndarray, angle: np.ndarray) -> np.ndarray:
 
 def test_invariants_ignore_a_rotation_about_e1_but_see_a_change_of_shape(steady_runs):
     ds = steady_runs["hairpin"]
-    grid = sf.io.grid_of(ds)
+    grid = sf.io.runfile.grid_of(ds)
     Pi = ds["Pi"].values[-5:]
     rng = np.random.default_rng(1)
     F = at.shape_invariants(Pi, grid)
@@ -62,7 +63,7 @@ def test_invariants_ignore_a_rotation_about_e1_but_see_a_change_of_shape(steady_
 def test_symmetry_generator_is_an_exact_solution_of_the_variational_equation(steady_runs):
     """f(R y) = R f(y) for rotations R about e1, so J(y) G y = G f(y) at any state."""
     ds = steady_runs["u-shape"]
-    grid = sf.io.grid_of(ds)
+    grid = sf.io.runfile.grid_of(ds)
     y = ds["state"].values + initial.random(grid, seed=3, amplitude=0.5)
     coef = coefficients_of(ds, -1)
     J = dynamics.blocks_to_dense(*dynamics.jacobian_blocks(y, coef, grid.dm, grid.dn))
@@ -90,7 +91,7 @@ def test_steady_presets_are_classified_by_both_rules(steady_runs, name):
 def leading_nontrivial_eigenvalue(ds) -> tuple[float, float]:
     """Largest real part of the spectrum of the solver's Jacobian at the final (steady) state, leaving
     out the neutral rotation about e1 (J G y = G f(y) = 0 there); and |J G y| / |J| |G y|."""
-    grid = sf.io.grid_of(ds)
+    grid = sf.io.runfile.grid_of(ds)
     y = ds["state"].values
     J = dynamics.blocks_to_dense(*dynamics.jacobian_blocks(y, coefficients_of(ds, -1), grid.dm, grid.dn))
     g = at.symmetry_generator(y)
@@ -171,7 +172,7 @@ def test_period_with_two_crossings_per_period_and_none_for_a_quasi_periodic_sign
 
 def test_pca_recovers_orthonormal_modes_and_amplitudes(steady_runs):
     ds = steady_runs["u-shape"].isel(t=slice(0, 120))
-    grid = sf.io.grid_of(ds)
+    grid = sf.io.runfile.grid_of(ds)
     u, t = grid.u, ds["t"].values
     modes = np.stack([np.sin(np.pi * u) ** 2, np.sin(2 * np.pi * u) * np.sin(np.pi * u)], axis=0)
     w = at.node_weights(grid)

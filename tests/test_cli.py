@@ -10,7 +10,7 @@ import pytest
 from typer.testing import CliRunner
 
 import shapeflow as sf
-from shapeflow.cli import app
+from shapeflow.cli.main import app
 
 runner = CliRunner()
 
@@ -38,7 +38,7 @@ def test_flags_override_the_preset(tmp_path):
     args = ["run", "--preset", "u-shape", "--alpha", "30", "--beta", "1", "--n", "40", "--t-end", "0.05"]
     result = runner.invoke(app, args + ["--out", str(out), "--quiet"])
     assert result.exit_code == 0, result.output
-    params = sf.io.params_of(sf.load(out))
+    params = sf.io.runfile.params_of(sf.load(out))
     assert (params.alpha, params.beta) == (30.0, 1.0)
 
 

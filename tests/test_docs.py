@@ -77,7 +77,7 @@ def cli_command_names() -> list[str]:
     """Every command and group of the ``shapeflow`` app, walked from the typer app itself."""
     import typer
 
-    from shapeflow.cli import app
+    from shapeflow.cli.main import app
 
     names = []
 
@@ -180,7 +180,7 @@ def test_version_is_the_same_everywhere():
     pyproject.toml (while it still states it statically) and the newest CHANGELOG release."""
     from typer.testing import CliRunner
 
-    from shapeflow.cli import app
+    from shapeflow.cli.main import app
 
     version = shapeflow.__version__
     assert re.fullmatch(r"\d+\.\d+\.\d+(?:[.-]?(?:a|b|rc|dev|post)\d*)*", version), version

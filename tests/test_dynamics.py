@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import shapeflow as sf
-from shapeflow import dynamics
+from shapeflow.model import dynamics
 
 ALL_ACTIVE = sf.Params(alpha=47.0, beta=3.3, delta=6.1, eps=2.2)
 

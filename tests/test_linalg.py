@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shapeflow import dynamics, linalg
+from shapeflow.model import dynamics
+from shapeflow.numerics import linalg
 
 
 def factors(n: int) -> tuple[np.ndarray, ...]:

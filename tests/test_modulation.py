@@ -1,6 +1,6 @@
 """Activity that varies along the rod and in time (issue #9): profiles against the constant case,
 the generalised slow-manifold spectrum against the constant one and the full model, expression
-refusals, and the worked examples of :mod:`shapeflow.examples`.
+refusals, and the worked examples of :mod:`shapeflow.paper.examples`.
 
 Reference values are computed here (the constant-coefficient spectrum, the full model's
 Jacobian, simulations), never typed in.
@@ -17,13 +17,20 @@ import scipy.sparse.linalg
 import typer
 from typer.testing import CliRunner
 
-from shapeflow import cli_profiles, dynamics, examples, stability
-from shapeflow.coefficients import Expression, ExpressionError, Profiles
-from shapeflow.grid import Grid
-from shapeflow.integrate import SolverSettings
-from shapeflow.model import ParameterError, Params
-from shapeflow.simulate import simulate
-from shapeflow.stability_profiles import profile_modes, profile_spectrum, profile_threshold
+from shapeflow.cli import profiles as cli_profiles
+from shapeflow.model import dynamics
+from shapeflow.model.coefficients import Expression, ExpressionError, Profiles
+from shapeflow.model.grid import Grid
+from shapeflow.model.params import ParameterError, Params
+from shapeflow.numerics.stepping import SolverSettings
+from shapeflow.paper import examples
+from shapeflow.solve import stability
+from shapeflow.solve.simulate import simulate
+from shapeflow.solve.stability_profiles import (
+    profile_modes,
+    profile_spectrum,
+    profile_threshold,
+)
 
 
 def caret_column(message: str) -> int:

@@ -26,9 +26,8 @@ from scipy.spatial.transform import Rotation
 from typer.testing import CliRunner
 
 import shapeflow as sf
-from shapeflow import se3
-from shapeflow.cli_reconstruct import register
-from shapeflow.reconstruct import (
+from shapeflow.analysis import observables
+from shapeflow.analysis.reconstruct import (
     SCHEMES,
     Pose,
     centre_of_mass,
@@ -39,6 +38,8 @@ from shapeflow.reconstruct import (
     reconstruction_summary,
     rigid_motion,
 )
+from shapeflow.cli.reconstruct import register
+from shapeflow.numerics import se3
 
 EXPECTED_ORDER = {"lie-euler": 1.0, "magnus4": 4.0}
 ORDER_TOLERANCE = 0.3
@@ -376,13 +377,13 @@ def hairpin():
 
 def shape_space_mean(ds: xr.Dataset, name: str) -> float:
     """Mean over the rod and the last 10% of the run of |v| or |Omega| (frame components)."""
-    window = ds.isel(t=sf.analysis.window(ds))
+    window = ds.isel(t=observables.window(ds))
     return float(np.linalg.norm(window[name].values, axis=-1).mean())
 
 
 def lab_mean(ds: xr.Dataset, name: str) -> np.ndarray:
     """Mean over the rod and the last 10% of the run of the lab vector sum_i v_i e_i (or Omega)."""
-    window = ds.isel(t=sf.analysis.window(ds))
+    window = ds.isel(t=observables.window(ds))
     return np.einsum("tui,tuix->x", window[name].values, window["frames"].values) / window["frames"][..., 0, 0].size
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -17,9 +16,9 @@ from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 import shapeflow as sf
-from shapeflow.cli import app
-from shapeflow.io import FileFormatError
-from shapeflow.simulate import resume
+from shapeflow.cli.main import app
+from shapeflow.io.runfile import FileFormatError
+from shapeflow.solve.simulate import resume
 
 runner = CliRunner()
 

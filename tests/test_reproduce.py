@@ -13,8 +13,17 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
-from shapeflow import cli_viz, reproduce, stability
-from shapeflow.reproduce import GOOD, Claim, Context, evaluate, missing, stated_tolerance
+from shapeflow.cli import viz as cli_viz
+from shapeflow.paper import reproduce
+from shapeflow.paper.reproduce import (
+    GOOD,
+    Claim,
+    Context,
+    evaluate,
+    missing,
+    stated_tolerance,
+)
+from shapeflow.solve import stability
 
 
 @pytest.mark.parametrize(
@@ -52,7 +61,7 @@ def test_statuses(tmp_path):
     assert evaluate(_claim(1.0, 1.06, "a slip"), ctx).status == "flagged"
     assert evaluate(_claim(1.0, 1.0, "a slip"), ctx).status == "UNEXPECTED AGREEMENT"
     assert evaluate(_claim(1.0, 1.0, requires=("shapeflow.no_such_module",)), ctx).status == "pending: shapeflow.no_such_module"
-    assert missing(("shapeflow.stability:thresholds", "shapeflow.stability:no_such")) == ["shapeflow.stability:no_such"]
+    assert missing(("shapeflow.solve.stability:thresholds", "shapeflow.solve.stability:no_such")) == ["shapeflow.solve.stability:no_such"]
     broken = Claim("x", "test", "~ 1", 1.0, lambda ctx: 1 / 0)
     assert evaluate(broken, ctx).status.startswith("error: ZeroDivisionError")
 

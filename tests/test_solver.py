@@ -7,8 +7,9 @@ import pytest
 from scipy.optimize import brentq
 
 import shapeflow as sf
-from shapeflow import initial
-from shapeflow.integrate import integrate, output_times
+from shapeflow.model import initial
+from shapeflow.numerics.stepping import output_times
+from shapeflow.solve.integrate import integrate
 
 from .test_dynamics import mirror, rotate_about_e1
 

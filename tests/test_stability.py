@@ -21,10 +21,11 @@ from scipy.integrate import solve_bvp
 from scipy.optimize import brentq
 from typer.testing import CliRunner
 
-from shapeflow import cli_stability, stability, weakly_nonlinear
-from shapeflow.dynamics import jacobian_dense
-from shapeflow.grid import Grid
-from shapeflow.model import ParameterError, Params
+from shapeflow.cli import stability as cli_stability
+from shapeflow.model.dynamics import jacobian_dense
+from shapeflow.model.grid import Grid
+from shapeflow.model.params import ParameterError, Params
+from shapeflow.solve import stability, weakly_nonlinear
 
 
 @pytest.fixture(autouse=True)
@@ -454,10 +455,10 @@ def test_cli_as_a_sub_command_group():
 
 
 def test_cli_through_the_main_app():
-    from shapeflow import cli
+    from shapeflow.cli import main as cli
 
     if "stability" not in {group.name for group in cli.app.registered_groups}:
-        pytest.skip("shapeflow.cli does not register the stability commands yet")
+        pytest.skip("shapeflow.cli.main does not register the stability commands yet")
     _spectrum_via(cli.app)
 
 

@@ -15,9 +15,11 @@ import xarray as xr
 from typer.testing import CliRunner
 
 import shapeflow as sf
-from shapeflow import continuation, dynamics, stability, steady, weakly_nonlinear
-from shapeflow.cli_steady import register
-from shapeflow.io import save
+from shapeflow.cli.steady import register
+from shapeflow.io.runfile import save
+from shapeflow.model import dynamics
+from shapeflow.numerics import continuation
+from shapeflow.solve import stability, steady, weakly_nonlinear
 
 
 def speed_law(shape: steady.SteadyShape) -> float:
@@ -332,17 +334,17 @@ def test_cli_failures_exit_cleanly(cli, tmp_path, hairpin_run):
 
 
 def test_cli_is_wired_into_the_main_app():
-    from shapeflow.cli import app
+    from shapeflow.cli.main import app
 
     names = {c.name for c in app.registered_commands} | {g.name for g in app.registered_groups}
     if "continue" not in names:
-        pytest.skip("cli_steady.register(app) is not called from shapeflow.cli yet")
+        pytest.skip("cli_steady.register(app) is not called from shapeflow.cli.main yet")
     assert "steady" in names
 
 
 @pytest.mark.slow
 def test_figures(tmp_path):
-    from shapeflow.steady_plots import steady_figures
+    from shapeflow.viz.steady_plots import steady_figures
 
     paths = steady_figures(tmp_path, sim_points=2)
     assert len(paths) == 3 and all(p.stat().st_size > 0 for p in paths)

@@ -17,11 +17,12 @@ import typer
 import xarray as xr
 from typer.testing import CliRunner
 
-from shapeflow import cli_sweep, stability
-from shapeflow import sweep as sw
-from shapeflow.attractors import CLASSES
-from shapeflow.io import FileFormatError
-from shapeflow.model import ParameterError
+from shapeflow.analysis.attractors import CLASSES
+from shapeflow.cli import sweep as cli_sweep
+from shapeflow.io.runfile import FileFormatError
+from shapeflow.model.params import ParameterError
+from shapeflow.solve import stability
+from shapeflow.sweep import driver as sw
 
 #: Tiny runs: a point costs ~0.05 s in this process.
 FAST = sw.SweepSettings(t_end=0.05, n=16, n_out=100)
@@ -49,7 +50,7 @@ def _stop(process: subprocess.Popen) -> None:
 
 
 def _app() -> typer.Typer:
-    """A Typer app with the two commands registered (as shapeflow.cli does)."""
+    """A Typer app with the two commands registered (as shapeflow.cli.main does)."""
     app = typer.Typer()
     cli_sweep.register(app)
     return app

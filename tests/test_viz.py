@@ -15,8 +15,10 @@ from PIL import Image
 from typer.testing import CliRunner
 
 import shapeflow as sf
-from shapeflow import animate, cli_viz, plot, reconstruct, viewer
-from shapeflow.model import ParameterError
+from shapeflow.analysis import reconstruct
+from shapeflow.cli import viz as cli_viz
+from shapeflow.model.params import ParameterError
+from shapeflow.viz import animate, plot, viewer
 
 MAGIC = {".png": b"\x89PNG", ".pdf": b"%PDF", ".gif": b"GIF8"}
 
@@ -137,7 +139,7 @@ def test_pca_projection_of_the_limit_cycle_is_a_closed_loop(cycle_run):
     ax = plot.pca_projection(ds, k=2)
     points = np.concatenate([s[:1] for s in ax.collections[0].get_segments()])
     size = np.ptp(points, axis=0).max()
-    period = sf.attractors.classify(ds).period.period
+    period = sf.analysis.attractors.classify(ds).period.period
     t = ds["t"].values[-points.shape[0] - 1 : -1]
     later = [np.interp(t[0] + period, t, points[:, j]) for j in range(2)]
     assert np.linalg.norm(later - points[0]) < 0.03 * size

@@ -4,8 +4,8 @@
   :func:`public_names`, :func:`write_api_pages`): a module added to ``src/shapeflow`` gets its
   page, and every public name its entry, without editing the docs.
 - A resolver for cross-references in docstrings that follows Python's own name lookup: a
-  ``:class:`SolverFailure``` written in :mod:`shapeflow.simulate` (where ``SolverFailure`` is an
-  imported name) links to :class:`shapeflow.integrate.SolverFailure`.
+  ``:class:`SolverFailure``` written in :mod:`shapeflow.solve.simulate` (where ``SolverFailure`` is an
+  imported name) links to :class:`shapeflow.numerics.stepping.SolverFailure`.
 - The ``{test}`` role (``tests/test_x.py::test_name``) that checks, while building, that the
   named test function exists.
 - The ``benchmark-tables`` directive that renders ``benchmarks/results/*.json`` into tables.
@@ -34,39 +34,18 @@ DOCS = ROOT / "docs"
 API_DIR = DOCS / "api"
 PACKAGE = "shapeflow"
 
-#: API groups: (title, one line, modules). Modules not named here land in "Other modules"
-#: (``cli*`` modules in "Command line"), so a new module needs no edit here to appear.
+#: API groups, one per stage of the data flow (subpackage): (title, one line, [subpackage]). A new
+#: module of a subpackage needs no edit here to appear; a new subpackage lands in "Other modules".
 GROUPS: list[tuple[str, str, list[str]]] = [
     ("The package", "What ``import shapeflow as sf`` gives you.", [PACKAGE]),
-    (
-        "Parameters, grid and initial state",
-        "Physical parameters and presets, the Lagrangian grid, initial conditions, coefficients that vary in u and t.",
-        ["model", "grid", "initial", "coefficients"],
-    ),
-    ("The physics", "The shape-space right-hand side and its analytic Jacobian.", ["dynamics"]),
-    (
-        "Time integration",
-        "Block-tridiagonal LU, the compiled Rosenbrock steppers (RODAS5, RODAS4), output schedule and failures, the one-call API.",
-        ["linalg", "rodas", "integrate", "simulate"],
-    ),
+    ("Model", "Parameters and presets, the grid, coefficients varying in u and t, initial conditions, the shape-space right-hand side and its analytic Jacobian.", ["model"]),
+    ("Numerics", "Block-tridiagonal LU, the compiled Rosenbrock steppers (RODAS5, RODAS4), settings and records, continuation, SE(3), interpolation.", ["numerics"]),
     ("Run files", "xarray Datasets on disk: layout, checksums, provenance.", ["io"]),
-    (
-        "Observables and reconstruction",
-        "Summary observables, attractor classification and Lyapunov exponents, the rod in space.",
-        ["analysis", "attractors", "reconstruct", "se3"],
-    ),
-    (
-        "Linear and weakly nonlinear theory",
-        "Slow-manifold spectra, thresholds, exceptional point, Hopf points, boundaries; amplitude equation.",
-        ["stability", "stability_profiles", "weakly_nonlinear", "stability_plots"],
-    ),
-    ("Steady shapes", "Boundary-value problems and continuation of steady shapes.", ["steady", "continuation"]),
-    ("Sweeps and phase diagrams", "Parameter sweeps on a laptop or a Dask cluster.", ["sweep", "phase_plots"]),
-    (
-        "Figures, movies, viewer",
-        "Figures of a run, movies, the offline HTML viewer, the paper's figures.",
-        ["plot", "animate", "viewer", "reproduce", "examples"],
-    ),
+    ("Solvers", "Time integration and the one-call API; steady shapes; slow-manifold spectra, thresholds, boundaries; the amplitude equation.", ["solve"]),
+    ("Analysis", "Summary observables, attractor classification and Lyapunov exponents, the rod in space.", ["analysis"]),
+    ("Sweeps", "Parameter sweeps on a laptop or a Dask cluster.", ["sweep"]),
+    ("Figures, movies, viewer", "Figures of a run, phase diagrams, stability and branch figures, movies, the offline HTML viewer.", ["viz"]),
+    ("The paper", "The paper's runs, figures, claims and report; worked examples.", ["paper"]),
     ("Command line", "The ``shapeflow`` command (see also the CLI reference).", ["cli"]),
 ]
 OTHER = ("Other modules", "Modules not yet sorted into a group above.")
@@ -150,10 +129,8 @@ def canonical_name(modname: str, name: str) -> str:
 def group_of(modname: str) -> str:
     short = modname.removeprefix(PACKAGE + ".")
     for title, _, members in GROUPS:
-        if short in members or modname in members:
+        if short.split(".")[0] in members or modname in members:
             return title
-    if short.startswith("cli"):
-        return "Command line"
     return OTHER[0]
 
 
@@ -617,10 +594,10 @@ def copy_mathjax(app, exc) -> None:
 
 
 def _cli_command():
-    """The click command behind ``shapeflow.cli.app`` (typer's own click, duck-typed below)."""
+    """The click command behind ``shapeflow.cli.main.app`` (typer's own click, duck-typed below)."""
     import typer
 
-    from shapeflow.cli import app
+    from shapeflow.cli.main import app
 
     return typer.main.get_command(app)
 

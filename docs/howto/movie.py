@@ -13,7 +13,7 @@
 # %% [markdown]
 # # Making a movie
 #
-# {py:func}`shapeflow.animate.animate` draws one frame per saved time (or `n_frames` of them,
+# {py:func}`shapeflow.viz.animate.animate` draws one frame per saved time (or `n_frames` of them,
 # evenly spaced): the rod in 3D shaded by curvature, beside the kymograph with a line at the
 # current time, and encodes them as MP4 (H.264, through `imageio-ffmpeg`) or GIF (Pillow). From
 # the command line:
@@ -30,7 +30,7 @@
 from IPython.display import Video
 
 import shapeflow as sf
-from shapeflow import animate
+from shapeflow.viz import animate
 
 # %% [markdown]
 # Two frame periods of the limit cycle (one full gait, see {doc}`/tutorials/limit_cycle`),
@@ -45,9 +45,9 @@ print(path, f"{path.stat().st_size / 1e3:.0f} kB")
 Video(str(path), embed=True, html_attributes="controls loop muted playsinline")
 
 # %% [markdown]
-# {py:class}`~shapeflow.animate.MovieSettings` chooses the frame rate, the camera (`"follow"`, a
+# {py:class}`~shapeflow.viz.animate.MovieSettings` chooses the frame rate, the camera (`"follow"`, a
 # cube of `half_width` around the centre of mass, or `"fixed"`, one cube holding the whole
 # path), the resolution of the drawing (`dpi`; the frame is always
-# {py:data}`~shapeflow.animate.FRAME_PIXELS`), the number of frames and the worker processes
-# that render them (in parallel from {py:data}`~shapeflow.animate.PARALLEL_MIN_FRAMES` frames
+# {py:data}`~shapeflow.viz.animate.FRAME_PIXELS`), the number of frames and the worker processes
+# that render them (in parallel from {py:data}`~shapeflow.viz.animate.PARALLEL_MIN_FRAMES` frames
 # on). A `.gif` suffix writes a GIF instead, about seven times larger.

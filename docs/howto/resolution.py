@@ -13,9 +13,9 @@
 # %% [markdown]
 # # Choosing N and tolerances
 #
-# Two numbers control accuracy: the grid intervals `N` ({py:class}`~shapeflow.grid.Grid`, the
+# Two numbers control accuracy: the grid intervals `N` ({py:class}`~shapeflow.model.grid.Grid`, the
 # spatial error, second order) and the local error tolerances `rtol`, `atol`
-# ({py:class}`~shapeflow.integrate.SolverSettings`, the time-stepping error). The numbers on this
+# ({py:class}`~shapeflow.numerics.stepping.SolverSettings`, the time-stepping error). The numbers on this
 # page are computed when the documentation is built.
 #
 # **Rule of thumb.** The defaults (N = 100, rtol = 1e-6, atol = 1e-9) give speeds and periods to
@@ -29,7 +29,7 @@ import time
 import numpy as np
 
 import shapeflow as sf
-from shapeflow import attractors
+from shapeflow.analysis import attractors
 
 # %% [markdown]
 # ## Convergence in N: the U-shape speed

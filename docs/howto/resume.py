@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 import shapeflow as sf
-from shapeflow.simulate import resume
+from shapeflow.solve.simulate import resume
 
 folder = Path(tempfile.mkdtemp())
 params = sf.Params.preset("limit-cycle")
@@ -76,7 +76,7 @@ print(partial.attrs["status"], "-", partial.sizes["t"], "frames, up to t =", flo
 
 # %% [markdown]
 # `progress(t)` is called every `SolverSettings.chunk` outputs (20 by default). A
-# {py:class}`~shapeflow.integrate.SolverFailure` carries the partial trajectory in `.dataset`,
+# {py:class}`~shapeflow.numerics.stepping.SolverFailure` carries the partial trajectory in `.dataset`,
 # both when the run was interrupted (status `"interrupted"`, resumable) and when the solver
 # failed (status `"failed"`, with the diagnosis in the message).
 #
@@ -91,4 +91,4 @@ print("identical to the uninterrupted run:", np.array_equal(finished["Pi"].value
 # %% [markdown]
 # Only `"interrupted"` runs resume; a `"failed"` one is refused with the reason (rerun it with
 # other settings instead). A damaged or edited file is refused on load: its SHA-256 checksum no
-# longer matches ({py:func}`shapeflow.io.load`).
+# longer matches ({py:func}`shapeflow.io.runfile.load`).

@@ -13,7 +13,7 @@
 # %% [markdown]
 # # Using the viewer
 #
-# {py:func}`shapeflow.viewer.write_viewer` turns a run into **one self-contained HTML file**
+# {py:func}`shapeflow.viz.viewer.write_viewer` turns a run into **one self-contained HTML file**
 # (no library, no network): the rod in 3D as a tube shaded by curvature, which you can orbit by
 # dragging and zoom with the wheel, play, pause and scrub with a time slider; the kymograph
 # with the current time marked (click it to jump); and the run's parameters and summary. Send
@@ -25,7 +25,7 @@
 # ```
 #
 # The page carries at most `max_frames` frames (evenly spaced saved times, default
-# {py:data}`~shapeflow.viewer.MAX_FRAMES`, about 40 kB each at N = 100).
+# {py:data}`~shapeflow.viz.viewer.MAX_FRAMES`, about 40 kB each at N = 100).
 
 # %%
 import html
@@ -33,7 +33,7 @@ import html
 from IPython.display import HTML
 
 import shapeflow as sf
-from shapeflow import viewer
+from shapeflow.viz import viewer
 
 ds = sf.simulate(sf.Params.preset("limit-cycle"), t_end=0.5, n_out=2000)
 path = viewer.write_viewer(ds.sel(t=slice(0.45, None)), "limit-cycle.html", max_frames=80)
@@ -46,6 +46,6 @@ print(path, f"{path.stat().st_size / 1e3:.0f} kB")
 HTML(f'<div class="shapeflow-viewer"><iframe srcdoc="{html.escape(path.read_text())}" style="width: 100%; height: 840px; border: 1px solid #ccc"></iframe></div>')
 
 # %% [markdown]
-# In Python, {py:func}`~shapeflow.viewer.viewer_html` returns the page as a string and
-# {py:func}`~shapeflow.viewer.viewer_data` the data it draws (base64 float32 arrays of the
+# In Python, {py:func}`~shapeflow.viz.viewer.viewer_html` returns the page as a string and
+# {py:func}`~shapeflow.viz.viewer.viewer_data` the data it draws (base64 float32 arrays of the
 # centreline, directors and curvature), if you want to build your own front end.

@@ -27,9 +27,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import shapeflow as sf
-from shapeflow import attractors, initial, plot
-from shapeflow.integrate import integrate, output_times
-from shapeflow.io import grid_of, params_of
+from shapeflow.analysis import attractors
+from shapeflow.model import initial
+from shapeflow.viz import plot
+from shapeflow.solve.integrate import integrate
+from shapeflow.numerics.stepping import output_times
+from shapeflow.io.runfile import grid_of, params_of
 
 # %% [markdown]
 # ## The run
@@ -59,8 +62,8 @@ print(attractors.classify(ds).reason)
 # ## Two neighbouring trajectories
 #
 # Continue the run from its last state, once as it is and once displaced by $10^{-8}$ (a smooth
-# random field, {py:func}`~shapeflow.initial.random`), with the solver's own stepper
-# ({py:func}`~shapeflow.integrate.integrate`). Their distance grows exponentially until it is
+# random field, {py:func}`~shapeflow.model.initial.random`), with the solver's own stepper
+# ({py:func}`~shapeflow.solve.integrate.integrate`). Their distance grows exponentially until it is
 # as large as the attractor.
 
 # %%
@@ -75,7 +78,7 @@ distance = np.sqrt((grid.dn * ((a - b).reshape(a.shape[0], -1, 6) ** 2).sum(axis
 # %% [markdown]
 # ## The largest Lyapunov exponent
 #
-# {py:func}`~shapeflow.attractors.largest_lyapunov` does this properly (Benettin): it keeps the
+# {py:func}`~shapeflow.analysis.attractors.largest_lyapunov` does this properly (Benettin): it keeps the
 # neighbour at distance $d_0 = 10^{-6}$ by renormalising every $\tau = 2\times10^{-3}$, removes the
 # neutral direction (rotation about $\boldsymbol e_1$), drops the first 10% as transient, and gives
 # a 95% interval from 10 block means. The paper's question, chaos or not, needs the lower end of

@@ -25,7 +25,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import shapeflow as sf
-from shapeflow import attractors, plot, reconstruct, stability, steady
+from shapeflow.analysis import attractors, reconstruct
+from shapeflow.viz import plot
+from shapeflow.solve import stability, steady
 
 # %% [markdown]
 # ## The threshold
@@ -83,7 +85,7 @@ print(np.column_stack([deltas, omega.round(1)]))
 # %% [markdown]
 # ## Why it jumps: the steady branch and its fold
 #
-# {py:func}`~shapeflow.steady.branch_from_threshold` traces the steady hairpins of the filament
+# {py:func}`~shapeflow.solve.steady.branch_from_threshold` traces the steady hairpins of the filament
 # model from the straight rod's threshold. The branch leaves $\delta_c$ *backwards* (unstable,
 # subcritical), turns at a fold near $\delta \approx 8.27$, and comes back as the stable hairpin:
 # between the fold and $\delta_c$ the straight rod and the hairpin are both stable.

@@ -25,7 +25,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import shapeflow as sf
-from shapeflow import attractors, plot, reconstruct, stability, stability_plots
+from shapeflow.analysis import attractors, reconstruct
+from shapeflow.viz import plot, stability_plots
+from shapeflow.solve import stability
 
 # %% [markdown]
 # ## The Hopf bifurcation
@@ -56,7 +58,7 @@ plot.kymograph(ds, ax=ax2);
 # %% [markdown]
 # ## Classification and period
 #
-# {py:func}`~shapeflow.attractors.classify` works on *shape invariants* (curvature, twist and the
+# {py:func}`~shapeflow.analysis.attractors.classify` works on *shape invariants* (curvature, twist and the
 # relative orientation of neighbouring curvature vectors), which ignore rigid motion and rotations
 # of the frame about $\boldsymbol e_1$. Their Poincaré section recurs after one period; the frame
 # components themselves repeat only after two, because each cycle turns the frame by $\pi$

@@ -15,14 +15,14 @@
 #
 # Any stiffness, drag or activity may vary along the rod and in time: a number, an array on the
 # nodes, a Python function `f(u, t)`, or a safe expression in `u` [L], `t` [T], `L` and `pi`
-# ({py:mod}`shapeflow.coefficients`). Expressions are stored in the run file, so such a run can
+# ({py:mod}`shapeflow.model.coefficients`). Expressions are stored in the run file, so such a run can
 # be resumed and reproduced from the file alone. This tutorial
 #
 # 1. drives the U-shape with an activity that oscillates in time and watches the speed follow,
 # 2. steers the swimming U-shape with a short pulse of the polar torque $\beta(t)$
-#    ({py:mod}`shapeflow.examples` has this and other worked examples as functions),
+#    ({py:mod}`shapeflow.paper.examples` has this and other worked examples as functions),
 # 3. makes only half of the rod active, finds the new threshold from the slow-manifold operator
-#    with varying coefficients ({py:mod}`shapeflow.stability_profiles`), and checks it against
+#    with varying coefficients ({py:mod}`shapeflow.solve.stability_profiles`), and checks it against
 #    simulations on both sides.
 
 # %%
@@ -30,7 +30,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import shapeflow as sf
-from shapeflow import examples, stability_profiles
+from shapeflow.paper import examples
+from shapeflow.solve import stability_profiles
 
 # %% [markdown]
 # ## An activity that oscillates in time
@@ -64,8 +65,8 @@ print(ds.attrs["config_json"][ds.attrs["config_json"].index('"profiles"'):][:80]
 #
 # A swimming U-shape has no polar torque; a brief pulse
 # $\beta(t) = (2S/w)\sin^2(\pi(t - t_0)/w)$ of integral $S$ tilts it, and it swims on in a new
-# direction. {py:func}`~shapeflow.examples.pulse_turns` settles the U-shape, applies one pulse per
-# strength (as the expression {py:func}`~shapeflow.examples.pulse_expression` writes it), and
+# direction. {py:func}`~shapeflow.paper.examples.pulse_turns` settles the U-shape, applies one pulse per
+# strength (as the expression {py:func}`~shapeflow.paper.examples.pulse_expression` writes it), and
 # measures the turn of the centre-of-mass velocity in the reconstructed motion:
 
 # %%
@@ -85,8 +86,8 @@ print("turn per unit strength [rad]:", np.round(turns.angles / turns.strengths, 
 #
 # Let only the rear half be active, $\alpha(u) = A\, \mathrm{step}(u - 1/2)$. The straight rod's
 # leading eigenvalue with this coefficient profile
-# ({py:func}`~shapeflow.stability_profiles.profile_spectrum`) crosses zero at the amplitude
-# {py:func}`~shapeflow.stability_profiles.profile_threshold` finds; with the uniform profile it
+# ({py:func}`~shapeflow.solve.stability_profiles.profile_spectrum`) crosses zero at the amplitude
+# {py:func}`~shapeflow.solve.stability_profiles.profile_threshold` finds; with the uniform profile it
 # recovers $4\pi^2$.
 
 # %%
@@ -126,4 +127,4 @@ for factor in (0.9, 1.1):
 # Below the threshold the perturbation decays, above it it grows, at the predicted rates (to
 # the $\sim 2\%$ that the finite stiffness and the remaining faster modes leave). Profiles of the
 # other fields (`kR_perp`, `gT`, `beta`, `delta`, `eps`) work the same way; see
-# {py:class}`shapeflow.coefficients.Profiles` for what an expression may contain.
+# {py:class}`shapeflow.model.coefficients.Profiles` for what an expression may contain.

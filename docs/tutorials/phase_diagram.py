@@ -15,8 +15,8 @@
 #
 # The paper's Fig. 3(g) classifies the $(\alpha, \beta)$ plane at $\delta = \epsilon = 0$ by
 # simulating every point to $t = 0.5$ ({ref}`the rule <phase-rule>`) and draws the linear
-# stability boundaries over it. {py:mod}`shapeflow.sweep` does this with one pure function per
-# point ({py:func}`~shapeflow.sweep.run_point`), a store that commits every finished point at
+# stability boundaries over it. {py:mod}`shapeflow.sweep.driver` does this with one pure function per
+# point ({py:func}`~shapeflow.sweep.driver.run_point`), a store that commits every finished point at
 # once (so an interrupted sweep loses nothing and a rerun computes only what is missing), and
 # interchangeable executors: a local process pool or a Dask cluster.
 #
@@ -31,14 +31,16 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from shapeflow import phase_plots, stability, sweep
+from shapeflow.viz import phase_plots
+from shapeflow.solve import stability
+from shapeflow.sweep import driver as sweep
 
 # %% [markdown]
 # ## Settings and points
 #
-# {py:class}`~shapeflow.sweep.SweepSettings` holds everything but the parameters that decides a
+# {py:class}`~shapeflow.sweep.driver.SweepSettings` holds everything but the parameters that decides a
 # point's record (run length, grid, solver, classifier); one store holds one settings.
-# {py:func}`~shapeflow.sweep.grid_points` makes the Cartesian product of the axes.
+# {py:func}`~shapeflow.sweep.driver.grid_points` makes the Cartesian product of the axes.
 
 # %%
 settings = sweep.SweepSettings(t_end=0.5, n=50, n_out=2000)
@@ -49,7 +51,7 @@ print(len(points), "points, store", store.path.name)
 # %% [markdown]
 # ## On a laptop: a local process pool
 #
-# {py:class}`~shapeflow.sweep.LocalExecutor` starts one worker process per core (here two).
+# {py:class}`~shapeflow.sweep.driver.LocalExecutor` starts one worker process per core (here two).
 
 # %%
 with sweep.LocalExecutor(workers=2) as executor:
@@ -57,9 +59,9 @@ with sweep.LocalExecutor(workers=2) as executor:
 print(report.as_dict())
 
 # %% [markdown]
-# The store's view ({py:meth}`~shapeflow.sweep.SweepStore.view`) is an xarray Dataset with one
+# The store's view ({py:meth}`~shapeflow.sweep.driver.SweepStore.view`) is an xarray Dataset with one
 # entry per point (also written as a zarr store beside the point files by
-# {py:meth}`~shapeflow.sweep.SweepStore.write_view`):
+# {py:meth}`~shapeflow.sweep.driver.SweepStore.write_view`):
 
 # %%
 view = store.view()
@@ -82,7 +84,7 @@ for record in sorted(store.records().values(), key=lambda r: (r["params"]["beta"
 # %% [markdown]
 # ## On a Dask cluster
 #
-# {py:class}`~shapeflow.sweep.DaskExecutor` connects to a running Dask scheduler by address. On a
+# {py:class}`~shapeflow.sweep.driver.DaskExecutor` connects to a running Dask scheduler by address. On a
 # real cluster that is the address your scheduler prints (`tcp://HOST:8786`), and every worker
 # needs shapeflow installed. Here a {py:class}`distributed.LocalCluster` on this machine stands in
 # for one. Refine the grid: the 20 points already in the store are skipped, only the new ones run.
@@ -99,9 +101,9 @@ print(report.as_dict())
 # %% [markdown]
 # ## The diagram
 #
-# {py:func}`~shapeflow.phase_plots.plot_phase_diagram` colours the classified points;
-# {py:func}`~shapeflow.phase_plots.plot_boundaries_over` adds the curves of
-# {py:func}`~shapeflow.stability.stability_boundaries`: where the first and second real
+# {py:func}`~shapeflow.viz.phase_plots.plot_phase_diagram` colours the classified points;
+# {py:func}`~shapeflow.viz.phase_plots.plot_boundaries_over` adds the curves of
+# {py:func}`~shapeflow.solve.stability.stability_boundaries`: where the first and second real
 # eigenvalues cross zero, where they collide, the Hopf line, and the exceptional point where
 # they meet.
 

@@ -31,13 +31,15 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import shapeflow as sf
-from shapeflow import plot, reconstruct, stability, steady, weakly_nonlinear
+from shapeflow.viz import plot
+from shapeflow.analysis import reconstruct
+from shapeflow.solve import stability, steady, weakly_nonlinear
 
 # %% [markdown]
 # ## The run
 #
-# {py:meth}`Params.preset("u-shape") <shapeflow.model.Params.preset>` is $\alpha = 50$ with the
-# paper's stiffness and drag; {py:func}`~shapeflow.simulate.simulate` starts from the paper's
+# {py:meth}`Params.preset("u-shape") <shapeflow.model.params.Params.preset>` is $\alpha = 50$ with the
+# paper's stiffness and drag; {py:func}`~shapeflow.solve.simulate.simulate` starts from the paper's
 # perturbation of the straight rod ($\varepsilon_0 = 10^{-3}$) and saves 100 frames.
 
 # %%
@@ -57,7 +59,7 @@ plot.curvature_profiles(ds, ax=ax2);
 # %% [markdown]
 # ## The exact speed law
 #
-# {py:func}`sf.summary <shapeflow.analysis.summary>` reports the speed $|\underline v|$ (mean and
+# {py:func}`sf.summary <shapeflow.analysis.summary.summary>` reports the speed $|\underline v|$ (mean and
 # relative spread along the rod) and $\bar\kappa = \int_0^1 \kappa\, du$ at the last frame. A
 # rigid translation has the same speed everywhere and no rotation.
 
@@ -74,7 +76,7 @@ print(f"angular speed  {s['angular_speed_mean']:.2e}")
 #
 # ## The rod in space
 #
-# {py:func}`~shapeflow.reconstruct.reconstruct_dataset` integrates the kinematics on SE(3) and
+# {py:func}`~shapeflow.analysis.reconstruct.reconstruct_dataset` integrates the kinematics on SE(3) and
 # adds the centreline `r` and the directors `frames` (lab components). The rod swims along its
 # axis of symmetry; the centre of mass moves at the shape-space speed.
 
@@ -89,8 +91,8 @@ print(f"centre-of-mass speed {np.linalg.norm(motion.velocity):.5f}, rotation rat
 # ## Speed against activity
 #
 # Near onset the weakly nonlinear analysis predicts $v \simeq C\sqrt{\alpha - \alpha_c}$. Compute
-# $C$ from the solvability integral ({py:func}`~shapeflow.weakly_nonlinear.amplitude_equation`) and
-# the threshold from the spectrum ({py:func}`~shapeflow.stability.thresholds`):
+# $C$ from the solvability integral ({py:func}`~shapeflow.solve.weakly_nonlinear.amplitude_equation`) and
+# the threshold from the spectrum ({py:func}`~shapeflow.solve.stability.thresholds`):
 
 # %%
 amplitude = weakly_nonlinear.amplitude_equation()
@@ -102,7 +104,7 @@ print(f"C       = {amplitude.speed_constant:.4f}  (the formula 4 pi^2 / sqrt(35/
 # (The paper writes $C \approx 14.676$ for the same formula: an arithmetic slip, see the
 # {ref}`theory page <weakly-nonlinear>`.) Now a scan of short simulations at N = 50 (closer to onset
 # the growth is slower, so those runs are longer), and the steady U-shape branch of the filament
-# model traced by continuation from $\alpha_c$ ({py:func}`~shapeflow.steady.branch_from_threshold`),
+# model traced by continuation from $\alpha_c$ ({py:func}`~shapeflow.solve.steady.branch_from_threshold`),
 # which needs no time stepping at all:
 
 # %%
@@ -130,6 +132,6 @@ ax.legend(fontsize=8);
 # amplitude is no longer small; simulations and the continued branch agree everywhere.
 #
 # **Next:** {doc}`the hairpin <hairpin>`, the chiral counterpart that rotates instead of swimming.
-# The full list of run observables is in {py:func}`shapeflow.analysis.summary`; the same run
+# The full list of run observables is in {py:func}`shapeflow.analysis.summary.summary`; the same run
 # from the command line is `shapeflow run --preset u-shape --out run.nc` followed by
 # `shapeflow summary run.nc` ({doc}`/getting-started`).

@@ -7,14 +7,13 @@ Quick use::
     print(sf.summary(ds)["speed_mean"])
 """
 
-__version__ = "0.1.0"
-
-from .grid import Grid  # noqa: E402
-from .integrate import SolverFailure, SolverSettings  # noqa: E402
-from .model import PRESETS, ParameterError, Params  # noqa: E402
-from .simulate import simulate  # noqa: E402
-from .analysis import summary  # noqa: E402
-from .io import load, save  # noqa: E402
+from shapeflow._version import __version__
+from shapeflow.analysis.summary import summary
+from shapeflow.io.runfile import load, save
+from shapeflow.model.grid import Grid
+from shapeflow.model.params import PRESETS, ParameterError, Params
+from shapeflow.numerics.stepping import SolverFailure, SolverSettings
+from shapeflow.solve.simulate import simulate
 
 __all__ = [
     "Grid",

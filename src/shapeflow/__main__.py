@@ -1,3 +1,3 @@
-from .cli import main
+from shapeflow.cli.main import main
 
 main()

@@ -1,0 +1,534 @@
+"""Attractors of a shape-space trajectory: classification, period, PCA modes, Lyapunov exponent.
+
+Rigid motion never counts as change. The model is invariant under rotating the material frame
+about e1 (transversely isotropic stiffness and drag; the activities of DESIGN §1 are covariant),
+so every observable here is a *shape invariant*: with z = Pi2 + i Pi3 the complex curvature,
+the curvature kappa = |z|, the twist Pi1 and the relative orientation conj(z_j) z_{j+1} of the
+curvature at neighbouring nodes (:func:`shape_invariants`). Together they fix the shape up to a
+rotation about e1, hence up to a rigid motion in space.
+
+Classes (:data:`CLASSES`), rule ``"invariant"`` (:func:`classify`), on the last ``window``
+fraction of the run:
+
+- ``straight``: the curvature has decayed below ``kappa_straight``, or is shrinking (exact
+  growth rate < 0) below its initial size;
+- ``fixed_point``: the invariants change by less than ``steady_tol`` (relative) over the window
+  (a steady shape, whatever its rigid translation or rotation in space);
+- ``limit_cycle``: the Poincaré section of the invariants recurs (:func:`detect_period`): the
+  shape period, the rotation of the frame about e1 per period, the amplitude;
+- ``chaos``: aperiodic with a largest Lyapunov exponent whose 95% interval is above zero;
+- ``quasi_periodic``: aperiodic with a Lyapunov exponent whose interval contains zero;
+- ``undetermined``: the data cannot decide (still growing from the straight rod, a slow
+  transient that neither settles nor oscillates in the window, output too sparse for the
+  dynamics, or aperiodic with no resolved Lyapunov exponent); ``reason`` says which.
+
+Rule ``"paper"`` (SM "Computation of the phase diagram"), for comparison: limit cycle if the
+mean |d kappa/dt| over the rod at the last frame is >= 1, else straight if the mean curvature is
+< 1e-4, else fixed point.
+
+The largest Lyapunov exponent (:func:`largest_lyapunov`) is Benettin's: the run's own solver
+integrates the trajectory and a neighbour at distance d0, renormalised every ``tau``; offsets
+are measured modulo the symmetry direction (rotation about e1), an exact neutral solution of the
+variational equation, so that a steady shape has a negative exponent and a periodic one ~0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import scipy.stats
+import xarray as xr
+from scipy.interpolate import CubicSpline
+
+from shapeflow.analysis.observables import kappa_rate, window
+from shapeflow.io.runfile import grid_of, params_of, profiles_of, settings_of
+from shapeflow.model import initial
+from shapeflow.model.grid import Grid
+from shapeflow.model.params import ParameterError
+from shapeflow.numerics.stepping import SolverSettings
+from shapeflow.solve.integrate import integrate
+
+CLASSES = ("straight", "fixed_point", "limit_cycle", "quasi_periodic", "chaos", "undetermined")
+RULES = ("invariant", "paper")
+
+
+@dataclass(frozen=True)
+class ClassifierSettings:
+    """Thresholds of :func:`classify` (curvatures in 1/L, rates in 1/(L T)).
+
+    window: fraction of the run (at its end) analysed; kappa_straight: mean curvature below which
+    the rod is straight (the paper's 1e-4); steady_tol: largest relative change of the invariants
+    over the window of a steady shape; recurrence_tol: largest distance, relative to the size of
+    the oscillation, between Poincaré section points one period apart; max_multiplicity: most
+    section crossings per period searched; min_periods: fewest periods in the window for a period;
+    min_samples: fewest saved frames per oscillation (2 pi / omega, omega the rate of the curvature
+    changes from the exact d kappa/dt) for time-dependent dynamics to be classified at all;
+    angle_tol [rad]: tolerance on the frame rotation per period for a frame period;
+    lyapunov_tol: an exponent counts as zero (quasi-periodic) if its 95% interval lies within
+    +- lyapunov_tol omega;
+    paper_rate: the paper's limit-cycle threshold on mean |d kappa/dt| [1/(L T)].
+    """
+
+    window: float = 0.2
+    kappa_straight: float = 1e-4
+    steady_tol: float = 1e-3
+    recurrence_tol: float = 2e-2
+    max_multiplicity: int = 4
+    min_periods: int = 4
+    min_samples: int = 8
+    angle_tol: float = 2e-2
+    lyapunov_tol: float = 1e-2
+    paper_rate: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.window <= 1.0:
+            raise ParameterError(f"window={self.window} must be in (0, 1]")
+        for name in ("kappa_straight", "steady_tol", "recurrence_tol", "angle_tol", "lyapunov_tol", "paper_rate"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ParameterError(f"{name}={value} must be finite and > 0")
+        for name in ("max_multiplicity", "min_periods", "min_samples"):
+            if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 1:
+                raise ParameterError(f"{name}={getattr(self, name)} must be an integer >= 1")
+
+
+# ----------------------------------------------------------------------------
+# Shape invariants
+# ----------------------------------------------------------------------------
+
+
+def node_weights(grid: Grid) -> np.ndarray:
+    """Trapezoidal quadrature weights (N+1,) [L] of the nodes."""
+    w = np.zeros(grid.n + 1)
+    w[:-1] += 0.5 * grid.dm
+    w[1:] += 0.5 * grid.dm
+    return w
+
+
+def shape_invariants(Pi: np.ndarray, grid: Grid) -> np.ndarray:
+    """Shape invariants (t, 4N + 2) [1/L] of the curvature-twist Pi (t, N+1, 3): kappa and Pi1 on
+    the nodes and conj(z_j) z_{j+1} / kappa_rms (real and imaginary parts) on the cells, weighted by
+    the square roots of the quadrature weights so that Euclidean norms are L2 norms over u."""
+    z = Pi[..., 1] + 1j * Pi[..., 2]
+    kappa = np.abs(z)
+    w = node_weights(grid)
+    rms = np.sqrt(kappa**2 @ w)
+    pair = np.conj(z[:, :-1]) * z[:, 1:] / np.where(rms > 0, rms, 1.0)[:, None]
+    sw, sm = np.sqrt(w), np.sqrt(grid.dm)
+    return np.concatenate([kappa * sw, Pi[..., 0] * sw, pair.real * sm, pair.imag * sm], axis=-1)
+
+
+def symmetry_generator(y: np.ndarray) -> np.ndarray:
+    """The tangent (6 (N-1),) of the rotation of the frame about e1 at state y: (w, Pi) ->
+    (0, -w3, w2, 0, -Pi3, Pi2) at every node (an exact solution of the variational equation)."""
+    x = y.reshape(-1, 6)
+    g = np.zeros_like(x)
+    g[:, 1], g[:, 2], g[:, 4], g[:, 5] = -x[:, 2], x[:, 1], -x[:, 5], x[:, 4]
+    return g.reshape(-1)
+
+
+# ----------------------------------------------------------------------------
+# Period: Poincaré section of the invariants
+# ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Period:
+    """A periodic shape (limit cycle in shape space modulo rotations about e1).
+
+    period [T]: of the shape (of every invariant); error [T]: standard error of the mean;
+    multiplicity: section crossings per period; n_periods: periods measured; recurrence: largest
+    relative distance of section points one period apart; phase_shift [rad]: rotation of the frame
+    about e1 over one period; frame_period [T]: period of the frame components Pi2, Pi3 (the
+    smallest multiple q period, q <= max_multiplicity, with q phase_shift = 0 mod 2 pi; None if
+    there is none: a relative periodic orbit with a quasi-periodic frame).
+    """
+
+    period: float
+    error: float
+    multiplicity: int
+    n_periods: int
+    recurrence: float
+    phase_shift: float
+    frame_period: float | None
+
+
+def poincare_section(t: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Upward crossings of the leading principal component of F (t, n) through its mean: crossing
+    times (m,) [T] and section points (m, n), both by cubic-spline interpolation."""
+    X = F - F.mean(axis=0)
+    s = X @ np.linalg.svd(X, full_matrices=False)[2][0]
+    spline = CubicSpline(t, s)
+    roots = spline.roots(extrapolate=False)
+    up = roots[spline(roots, 1) > 0]
+    return up, CubicSpline(t, F, axis=0)(up)
+
+
+def _wrap(angle: float) -> float:
+    return float((angle + np.pi) % (2 * np.pi) - np.pi)
+
+
+def detect_period(
+    t: np.ndarray, F: np.ndarray, z: np.ndarray, settings: ClassifierSettings = ClassifierSettings()
+) -> Period | None:
+    """The period of the invariants F (t, n) from their Poincaré section (:func:`section_period`)."""
+    return section_period(t, F, z, *poincare_section(t, F), settings)
+
+
+def section_period(
+    t: np.ndarray,
+    F: np.ndarray,
+    z: np.ndarray,
+    times: np.ndarray,
+    points: np.ndarray,
+    settings: ClassifierSettings = ClassifierSettings(),
+) -> Period | None:
+    """The period of F (t, n) from its section crossings ``times`` (m,) and ``points`` (m, n), or
+    None if the points do not recur within ``recurrence_tol`` for any multiplicity <=
+    ``max_multiplicity`` (or fewer than ``min_periods`` periods are in the data). z (t, N+1):
+    complex curvature Pi2 + i Pi3, for the frame rotation per period."""
+    size = np.sqrt(np.mean(np.sum((F - F.mean(axis=0)) ** 2, axis=1)))
+    if size == 0:
+        return None
+    for k in range(1, settings.max_multiplicity + 1):
+        m = (times.size - 1) // k
+        if m < settings.min_periods:
+            return None
+        recurrence = float(np.max(np.linalg.norm(points[k:] - points[:-k], axis=1)) / size)
+        if recurrence < settings.recurrence_tol:
+            spans = times[k : k * m + 1 : k] - times[0 : k * (m - 1) + 1 : k]
+            period = float((times[k * m] - times[0]) / m)
+            error = float(np.std(spans, ddof=1) / np.sqrt(m)) if m > 1 else math.inf
+            zs = CubicSpline(t, z, axis=0)(times[: k * m + 1 : k])
+            shift = _wrap(float(np.angle(np.sum(np.conj(zs[:-1]) * zs[1:]))))
+            q = next(
+                (q for q in range(1, settings.max_multiplicity + 1) if abs(_wrap(q * shift)) < q * settings.angle_tol),
+                None,
+            )
+            return Period(period, error, k, m, recurrence, shift, None if q is None else q * period)
+    return None
+
+
+# ----------------------------------------------------------------------------
+# Principal components of Pi2, Pi3 over (t, u) (Figs. 3c, 3f, 4d)
+# ----------------------------------------------------------------------------
+
+
+def pca(
+    ds: xr.Dataset, components: tuple[int, ...] = (2, 3), n_modes: int = 3, t_index: slice = slice(None)
+) -> xr.Dataset:
+    """Principal components (proper orthogonal decomposition) of the frame components Pi_c,
+    c in ``components``, over the saved times ``t_index`` and the rod.
+
+    Modes are orthonormal in L2 over u (summed over the components). Returns a Dataset with
+    ``mode_shape`` (mode, u, component) [L^-1/2], ``amplitude`` (t, mode) [L^-1/2], the projection
+    of Pi - mean on each mode, ``variance_fraction`` (mode), and ``mean`` (u, component) [1/L].
+    """
+    grid = grid_of(ds)
+    sel = ds["Pi"].isel(t=t_index).sel(component=list(components))
+    Pi = sel.values  # (t, u, c)
+    if not 1 <= n_modes <= min(Pi.shape[0], Pi.shape[1] * Pi.shape[2]):
+        raise ParameterError(f"n_modes={n_modes} must be in [1, min(frames, values per frame)]")
+    mean = Pi.mean(axis=0)
+    sw = np.sqrt(node_weights(grid))[None, :, None]
+    X = ((Pi - mean) * sw).reshape(Pi.shape[0], -1)
+    U, S, Vt = np.linalg.svd(X, full_matrices=False)
+    signs = np.sign(Vt[np.arange(Vt.shape[0]), np.argmax(np.abs(Vt), axis=1)])
+    U, Vt = U * signs, Vt * signs[:, None]
+    shape = (Vt[:n_modes].reshape(n_modes, *Pi.shape[1:]) / sw).astype(float)
+    variance = S**2 / max(np.sum(S**2), np.finfo(float).tiny)
+    return xr.Dataset(
+        {
+            "mode_shape": (("mode", "u", "component"), shape),
+            "amplitude": (("t", "mode"), U[:, :n_modes] * S[:n_modes]),
+            "variance_fraction": (("mode",), variance[:n_modes]),
+            "mean": (("u", "component"), mean),
+        },
+        coords={
+            "t": sel["t"].values,
+            "u": sel["u"].values,
+            "component": list(components),
+            "mode": np.arange(1, n_modes + 1),
+        },
+    )
+
+
+# ----------------------------------------------------------------------------
+# Largest Lyapunov exponent (Benettin)
+# ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Lyapunov:
+    """Largest Lyapunov exponent [1/T] with a 95% confidence interval from block means.
+
+    rates (M,): ln(|offset| / d0) / tau of every renormalisation interval [1/T]; the first
+    ``discard`` are the alignment transient and left out; the rest split into ``n_blocks``
+    contiguous blocks, whose means give the standard error (Student t interval).
+    """
+
+    exponent: float
+    ci: tuple[float, float]
+    stderr: float
+    rates: np.ndarray = field(repr=False)
+    tau: float
+    d0: float
+    discard: int
+    n_blocks: int
+
+    @property
+    def t_run(self) -> float:
+        return self.tau * self.rates.size
+
+    def running(self, fraction: float) -> Lyapunov:
+        """The estimate from the first ``fraction`` of the kept intervals (convergence in run length)."""
+        n = self.discard + max(self.n_blocks, round(fraction * (self.rates.size - self.discard)))
+        return block_estimate(self.rates[:n], self.tau, self.d0, self.discard, self.n_blocks)
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "exponent": self.exponent,
+            "ci": list(self.ci),
+            "stderr": self.stderr,
+            "tau": self.tau,
+            "t_run": self.t_run,
+            "d0": self.d0,
+            "n_intervals": int(self.rates.size - self.discard),
+            "n_blocks": self.n_blocks,
+        }
+
+
+def block_estimate(rates: np.ndarray, tau: float, d0: float, discard: int, n_blocks: int) -> Lyapunov:
+    """Mean of ``rates[discard:]`` with the Student-t 95% interval of its ``n_blocks`` block means."""
+    kept = rates[discard:]
+    if kept.size < 2 * n_blocks or n_blocks < 2:
+        raise ParameterError(f"{kept.size} intervals cannot make {n_blocks} blocks (>= 2 each, >= 2 blocks)")
+    blocks = np.array([b.mean() for b in np.array_split(kept, n_blocks)])
+    mean = float(kept.mean())
+    stderr = float(blocks.std(ddof=1) / np.sqrt(n_blocks))
+    half = float(scipy.stats.t.ppf(0.975, n_blocks - 1)) * stderr
+    return Lyapunov(mean, (mean - half, mean + half), stderr, rates, tau, d0, discard, n_blocks)
+
+
+def _l2(x: np.ndarray, dn: np.ndarray) -> float:
+    """L2 norm over the rod of a state-like vector (6 (N-1),)."""
+    return float(np.sqrt(np.sum(dn[:, None] * x.reshape(-1, 6) ** 2)))
+
+
+def _without_symmetry(d: np.ndarray, y: np.ndarray, dn: np.ndarray) -> np.ndarray:
+    """d minus its L2 projection on the symmetry direction at y (unchanged where that vanishes)."""
+    g = symmetry_generator(y)
+    gg = _l2(g, dn) ** 2
+    if gg <= 1e-24 * max(_l2(y, dn) ** 2, np.finfo(float).tiny):
+        return d
+    wd = (dn[:, None] * d.reshape(-1, 6)).reshape(-1)
+    return d - (wd @ g / gg) * g
+
+
+def largest_lyapunov(
+    ds: xr.Dataset,
+    t_run: float,
+    tau: float = 2e-3,
+    d0: float = 1e-6,
+    settings: SolverSettings | None = None,
+    seed: int = 0,
+    discard: float = 0.1,
+    n_blocks: int = 10,
+    quotient_symmetry: bool = True,
+) -> Lyapunov:
+    """Largest Lyapunov exponent [1/T] of the trajectory continued from the last state of ``ds``
+    for ``t_run`` [T], by Benettin renormalisation every ``tau`` [T] of a neighbour at L2 distance
+    ``d0`` (state units, over the rod), both integrated by the run's solver (its settings unless
+    ``settings``). The first offset is a smooth seeded random field. With ``quotient_symmetry``
+    offsets are measured modulo the rotation about e1 (their component along it, an exact neutral
+    solution of the variational equation, is removed before measuring and renormalising), so the
+    exponent is that of the shape dynamics: negative for a steady shape, ~0 for a periodic one.
+    ``discard`` (fraction) of the intervals is dropped as transient; ``n_blocks`` block means
+    give the confidence interval (:func:`block_estimate`)."""
+    for name, value in (("t_run", t_run), ("tau", tau), ("d0", d0)):
+        if not (math.isfinite(value) and value > 0):
+            raise ParameterError(f"{name}={value} must be finite and > 0")
+    if not 0.0 <= discard < 1.0:
+        raise ParameterError(f"discard={discard} must be in [0, 1)")
+    params, grid = params_of(ds), grid_of(ds)
+    settings = settings_of(ds) if settings is None else settings
+    m = round(t_run / tau)
+    times = float(ds["t"].values[-1]) + tau * np.arange(m + 1)
+    table = profiles_of(ds).table(params, grid, float(times[-1]))
+    base = integrate(params, grid, ds["state"].values, times, settings, table=table).Y
+
+    def reduced(d: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return _without_symmetry(d, y, grid.dn) if quotient_symmetry else d
+
+    offset = reduced(initial.random(grid, seed=seed), base[0])
+    rates = np.empty(m)
+    for k in range(m):
+        offset *= d0 / _l2(offset, grid.dn)
+        moved = integrate(params, grid, base[k] + offset, times[k : k + 2], settings, table=table).Y[-1]
+        offset = reduced(moved - base[k + 1], base[k + 1])
+        rates[k] = math.log(_l2(offset, grid.dn) / d0) / tau
+    return block_estimate(rates, tau, d0, round(discard * m), n_blocks)
+
+
+# ----------------------------------------------------------------------------
+# Classification
+# ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Attractor:
+    """What a trajectory settles on (see the module docstring for the classes).
+
+    kappa_bar [1/L]: integral of kappa over the rod, mean over the window; growth_rate [1/T]:
+    (integral of d kappa/dt) / (integral of kappa) at the last frame; drift: largest relative change
+    of the invariants over the window; amplitude [1/L]: largest L2 distance over the rod of kappa
+    from its time mean in the window; period: see :class:`Period`; lyapunov: if computed.
+    """
+
+    classification: str
+    reason: str
+    rule: str
+    kappa_bar: float
+    growth_rate: float
+    drift: float
+    amplitude: float
+    period: Period | None = None
+    lyapunov: Lyapunov | None = None
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "classification": self.classification,
+            "reason": self.reason,
+            "rule": self.rule,
+            "kappa_bar": self.kappa_bar,
+            "growth_rate": self.growth_rate,
+            "drift": self.drift,
+            "amplitude": self.amplitude,
+            "period": None if self.period is None else asdict(self.period),
+            "lyapunov": None if self.lyapunov is None else self.lyapunov.as_dict(),
+        }
+
+
+def paper_classification(ds: xr.Dataset, settings: ClassifierSettings = ClassifierSettings()) -> str:
+    """The SM's rule at the last frame: limit_cycle if mean |d kappa/dt| over the rod >= paper_rate,
+    else straight if the mean curvature < kappa_straight, else fixed_point."""
+    if float(np.mean(np.abs(kappa_rate(ds, -1)))) >= settings.paper_rate:
+        return "limit_cycle"
+    return "straight" if float(np.mean(ds["kappa"].values[-1])) < settings.kappa_straight else "fixed_point"
+
+
+def oscillation_rate(ds: xr.Dataset, fraction: float) -> float:
+    """omega [1/T] = RMS of the exact d kappa/dt over RMS of kappa - its time mean, over the last
+    ``fraction`` of the run (the angular frequency, for a sinusoidal oscillation)."""
+    frames = window(ds, fraction)
+    w = node_weights(grid_of(ds))
+    kappa = ds["kappa"].values[frames]
+    change = np.mean(((kappa - kappa.mean(axis=0)) ** 2) @ w)
+    return float(np.sqrt(np.mean(kappa_rate(ds, frames) ** 2 @ w) / max(change, np.finfo(float).tiny)))
+
+
+def _growth_rate(ds: xr.Dataset, grid: Grid) -> float:
+    kappa = ds["kappa"].values[-1]
+    total = float(grid.integrate(kappa))
+    return float(grid.integrate(kappa_rate(ds, -1)[0])) / total if total > 0 else 0.0
+
+
+def _aperiodic(lyapunov: Lyapunov | None, omega: float, settings: ClassifierSettings) -> tuple[str, str]:
+    """Class of aperiodic dynamics of oscillation rate omega [1/T] from the largest exponent."""
+    if lyapunov is None:
+        return "undetermined", "time-dependent and aperiodic in the window; no Lyapunov exponent computed"
+    lo, hi = lyapunov.ci
+    found = f"largest Lyapunov exponent {lyapunov.exponent:.4g} in [{lo:.4g}, {hi:.4g}]"
+    zero = settings.lyapunov_tol * omega
+    if lo > 0:
+        return "chaos", f"aperiodic, {found} > 0"
+    if -zero < lo and hi < zero:
+        return "quasi_periodic", f"aperiodic, {found} within +-{zero:.3g} (zero)"
+    if hi < 0:
+        return "undetermined", f"aperiodic in the window, yet {found} < 0: still converging"
+    return "undetermined", f"aperiodic, {found} not resolved to +-{zero:.3g}: run the exponent longer"
+
+
+def classify(
+    ds: xr.Dataset,
+    rule: str = "invariant",
+    settings: ClassifierSettings = ClassifierSettings(),
+    lyapunov: Lyapunov | None = None,
+) -> Attractor:
+    """Classify the attractor the run ``ds`` settles on (module docstring), by shape invariants
+    (``rule="invariant"``) or the paper's rule (``rule="paper"``). ``lyapunov``: the largest
+    exponent continued from the run (:func:`largest_lyapunov`), used for aperiodic dynamics."""
+    if rule not in RULES:
+        raise ParameterError(f"rule={rule!r}; allowed: {', '.join(RULES)}")
+    grid = grid_of(ds)
+    sel = ds.isel(t=window(ds, settings.window))
+    t, Pi, kappa = sel["t"].values, sel["Pi"].values, sel["kappa"].values
+    F = shape_invariants(Pi, grid)
+    scale = max(float(np.linalg.norm(F[-1])), np.finfo(float).tiny)
+    kappa_bar = float(np.mean(kappa @ node_weights(grid)))
+    common = {
+        "rule": rule,
+        "kappa_bar": kappa_bar,
+        "growth_rate": _growth_rate(ds, grid),
+        "drift": float(np.max(np.linalg.norm(F - F[-1], axis=1)) / scale),
+        "amplitude": float(np.max(np.sqrt(((kappa - kappa.mean(axis=0)) ** 2) @ node_weights(grid)))),
+        "lyapunov": lyapunov,
+    }
+    if rule == "paper":
+        return Attractor(paper_classification(ds, settings), "SM rule at the last frame", **common)
+    kappa_end = float(grid.integrate(kappa[-1]))
+    kappa_start = float(grid.integrate(ds["kappa"].values[0]))
+    if kappa_end < settings.kappa_straight:
+        return Attractor("straight", f"mean curvature {kappa_end:.3g} < {settings.kappa_straight:g}", **common)
+    if common["growth_rate"] < 0 and kappa_end <= kappa_start:
+        return Attractor(
+            "straight", f"curvature decaying (rate {common['growth_rate']:.4g}) below its initial size", **common
+        )
+    if kappa_end <= kappa_start:
+        return Attractor("undetermined", "still growing from the straight rod at the end of the run", **common)
+    if common["drift"] < settings.steady_tol:
+        return Attractor(
+            "fixed_point",
+            f"invariants change by {common['drift']:.2g} < {settings.steady_tol:g} over the window",
+            **common,
+        )
+    omega = oscillation_rate(ds, settings.window)
+    needed = 2 * np.pi / (settings.min_samples * omega)
+    if np.max(np.diff(t)) > needed:
+        return Attractor(
+            "undetermined",
+            f"output too sparse for the dynamics: saved every {np.max(np.diff(t)):.3g} T, needs <= {needed:.3g} T",
+            **common,
+        )
+    times, points = poincare_section(t, F)
+    if times.size <= settings.min_periods:
+        return Attractor(
+            "undetermined",
+            f"still changing without oscillating ({times.size} section crossings in the window): "
+            "a slow transient; run longer",
+            **common,
+        )
+    period = section_period(t, F, Pi[..., 1] + 1j * Pi[..., 2], times, points, settings)
+    if period is not None:
+        reason = f"Poincaré section recurs to {period.recurrence:.2g} over {period.n_periods} periods"
+        return Attractor("limit_cycle", reason, period=period, **common)
+    return Attractor(*_aperiodic(lyapunov, omega, settings), **common)
+
+
+def attractor_summary(ds: xr.Dataset, lyapunov: Lyapunov | None = None) -> dict[str, object]:
+    """The keys ``shapeflow summary --json`` adds: ``classification`` (invariant rule),
+    ``classification_paper``, ``period`` [T] of the shape (None if none), ``frame_period`` [T],
+    ``amplitude`` [1/L], ``classification_reason``, and ``lyapunov`` (None if not computed)."""
+    attractor = classify(ds, lyapunov=lyapunov)
+    p = attractor.period
+    return {
+        "classification": attractor.classification,
+        "classification_reason": attractor.reason,
+        "classification_paper": paper_classification(ds),
+        "period": None if p is None else p.period,
+        "frame_period": None if p is None else p.frame_period,
+        "amplitude": attractor.amplitude,
+        "lyapunov": None if lyapunov is None else lyapunov.as_dict(),
+    }

@@ -1,0 +1,312 @@
+"""Reconstruction of the rod in physical space from its shape-space trajectory, and its rigid motion.
+
+Kinematics (paper Eq. (1), SM "Reconstruction from shape space trajectory"): with
+phi = [[1, 0], [r, R]] in SE(3), R = (e1 e2 e3) the directors in lab components,
+
+    d(phi)/dt = phi V,  V = (v, Omega);      d(phi)/du = phi E,  E = (h, Pi),
+
+all four fields in frame components. The pose phi(t_0, 0) is chosen by the user (default:
+r = 0, R = identity). phi(t, 0) is stepped in time from V(t, 0), then phi(t, u) along u from
+E(t, u) at every saved time. Schemes (same in t and u), on the given (possibly non-uniform)
+grids x_0 < x_1 < ...:
+
+- ``"lie-euler"`` (the paper's): phi_{k+1} = phi_k exp(A(x_k) dx_k), first order;
+- ``"magnus4"``: phi_{k+1} = phi_k exp(dx/2 (A_1 + A_2) + sqrt(3)/12 dx^2 [A_1, A_2]) with
+  A_1, A_2 at the Gauss points x_k + (1/2 -+ sqrt(3)/6) dx_k, fourth order. Along u, A at the
+  Gauss points comes from local cubic (4-node Lagrange) interpolation of the node values;
+  along t, from ``V0(t)``.
+
+Observables: centre of mass (trajectory, velocity), end-to-end vector, the rigid motion
+best fitting the rod over a time window, net displacement per period.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+import xarray as xr
+from scipy.interpolate import CubicSpline
+
+from shapeflow.analysis import observables
+from shapeflow.model.params import ParameterError
+from shapeflow.numerics.interpolation import cubic_interpolation_matrix
+from shapeflow.numerics.se3 import bracket, compose, se3_exp, so3_log
+
+SCHEMES = ("magnus4", "lie-euler")
+
+#: Gauss-Legendre points of [0, 1] (two-point rule).
+GAUSS = (0.5 - np.sqrt(3.0) / 6.0, 0.5 + np.sqrt(3.0) / 6.0)
+
+#: Weight of the directors against the centreline in the rigid fit, as a squared length in
+#: units of (rod length)^2: 1/12, a straight rod's squared radius of gyration. Exact rigid
+#: motions are recovered whatever its value; it makes the fit unique for a straight rod.
+DIRECTOR_WEIGHT = 1.0 / 12.0
+
+#: Rotation between two saved frames [rad] above which the fitted angular velocity may alias.
+MAX_FRAME_ROTATION = 0.5 * np.pi
+
+VelocityAtBase = Callable[[float], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True, eq=False)
+class Pose:
+    """phi(t_0, 0): directors R (3, 3) (columns e1, e2, e3, lab components) and position r (3,) [L]."""
+
+    R: np.ndarray = field(default_factory=lambda: np.eye(3))
+    r: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self) -> None:
+        R, r = np.asarray(self.R, dtype=float), np.asarray(self.r, dtype=float)
+        if R.shape != (3, 3) or r.shape != (3,):
+            raise ParameterError(f"pose needs R of shape (3, 3) and r of shape (3,); got {R.shape}, {r.shape}")
+        if not (np.all(np.isfinite(R)) and np.all(np.isfinite(r))):
+            raise ParameterError("pose R and r must be finite")
+        if np.abs(R.T @ R - np.eye(3)).max() > 1e-10 or np.linalg.det(R) < 0:
+            raise ParameterError("pose R must be a rotation matrix (orthonormal, det +1)")
+        object.__setattr__(self, "R", R)
+        object.__setattr__(self, "r", r)
+
+
+class RigidMotion(NamedTuple):
+    """Mean rigid motion over a time window: centre-of-mass velocity (3,) [L/T] and angular
+    velocity (3,) [1/T], both in lab components."""
+
+    velocity: np.ndarray
+    angular_velocity: np.ndarray
+
+
+# ----------------------------------------------------------------------------
+# Lie-group integration
+# ----------------------------------------------------------------------------
+
+
+def _increments(x: np.ndarray, sample: Callable[[np.ndarray], np.ndarray], scheme: str) -> np.ndarray:
+    """Lie-algebra steps xi_k, phi(x_{k+1}) = phi(x_k) exp(xi_k), for phi' = phi A(x) on the
+    grid ``x`` (n,); ``sample(y)`` returns A as 6-vectors at the n - 1 points y, shape
+    (..., n - 1, 6). Returns xi of the same shape."""
+    step = np.diff(x)[:, None]
+    if scheme == "lie-euler":
+        return step * sample(x[:-1])
+    A1, A2 = (sample(x[:-1] + c * step[:, 0]) for c in GAUSS)
+    return 0.5 * step * (A1 + A2) + (np.sqrt(3.0) / 12.0) * step**2 * bracket(A1, A2)
+
+
+
+
+def _accumulate(R0: np.ndarray, r0: np.ndarray, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """phi_0 = (R0, r0) (..., 3, 3), (..., 3) and phi_{k+1} = phi_k exp(xi_k), xi (n, ..., 6):
+    returns R (n + 1, ..., 3, 3), r (n + 1, ..., 3)."""
+    dR, dr = se3_exp(xi)
+    R = np.empty((xi.shape[0] + 1,) + np.shape(R0))
+    r = np.empty((xi.shape[0] + 1,) + np.shape(r0))
+    R[0], r[0] = R0, r0
+    for k in range(xi.shape[0]):
+        R[k + 1], r[k + 1] = compose(R[k], r[k], dR[k], dr[k])
+    return R, r
+
+
+def integrate_phi(
+    t: np.ndarray,
+    u: np.ndarray,
+    h: np.ndarray,
+    Pi: np.ndarray,
+    V0: VelocityAtBase,
+    scheme: str = "magnus4",
+    pose: Pose | None = None,
+    t_base: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """phi(t, u) from the strain fields and the velocity at u = 0.
+
+    t (n_t,) [T], u (N+1,) [L]: increasing grids; h, Pi (n_t, N+1, 3): frame components at
+    the nodes [1], [1/L]; V0(t) -> (v (3,) [L/T], Omega (3,) [1/T]) at u = 0, called at the
+    step points of the scheme (with an array of times if it accepts one, returning (m, 3)
+    each); pose: phi(t[0], 0) (default identity); t_base: extra times at which the motion of
+    u = 0 is stepped between the saved ones (e.g. the solver's steps). Returns R
+    (n_t, N+1, 3, 3) (columns e1, e2, e3) and r (n_t, N+1, 3) [L], lab components.
+    """
+    if scheme not in SCHEMES:
+        raise ParameterError(f"reconstruction scheme {scheme!r}; allowed: {', '.join(SCHEMES)}")
+    pose = Pose() if pose is None else pose
+
+    def velocity(times: np.ndarray) -> np.ndarray:
+        try:
+            v, w = V0(times)
+            if np.shape(v) == (times.size, 3) and np.shape(w) == (times.size, 3):
+                return np.concatenate([v, w], axis=-1)
+        except (TypeError, ValueError):
+            pass
+        return np.array([np.concatenate(V0(s)) for s in times]).reshape(-1, 6)
+
+    steps = t if t_base is None else np.union1d(t, t_base[(t_base > t[0]) & (t_base < t[-1])])
+    R_steps, r_steps = _accumulate(pose.R, pose.r, _increments(steps, velocity, scheme))
+    saved = np.searchsorted(steps, t)
+    R_base, r_base = R_steps[saved], r_steps[saved]
+    E = np.concatenate([h, Pi], axis=-1)
+
+    def strain(points: np.ndarray) -> np.ndarray:
+        return cubic_interpolation_matrix(u, points) @ E
+
+    R, r = _accumulate(R_base, r_base, np.moveaxis(_increments(u, strain, scheme), 1, 0))
+    return np.moveaxis(R, 0, 1), np.moveaxis(r, 0, 1)
+
+
+# ----------------------------------------------------------------------------
+# Datasets
+# ----------------------------------------------------------------------------
+
+
+def velocity_spline(ds: xr.Dataset) -> VelocityAtBase:
+    """V0(t) -> (v, Omega) at u = 0: not-a-knot cubic spline through the solver's step record
+    (``t_step``, ``v_base``, ``Omega_base``: every accepted step), or, for files without it,
+    through the saved frames."""
+    if "t_step" in ds.coords:
+        t = ds["t_step"].values
+        V = np.concatenate([ds["v_base"].values, ds["Omega_base"].values], axis=-1)
+    else:
+        t = ds["t"].values
+        V = np.concatenate([ds["v"].isel(u=0).values, ds["Omega"].isel(u=0).values], axis=-1)
+    spline = CubicSpline(t, V, axis=0)
+
+    def V0(t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        value = spline(t)
+        return value[..., :3], value[..., 3:]
+
+    return V0
+
+
+def reconstruct_dataset(
+    ds: xr.Dataset, scheme: str = "magnus4", pose: Pose | None = None, V0: VelocityAtBase | None = None
+) -> xr.Dataset:
+    """``ds`` with the rod in physical space added: ``r`` (t, u, xyz) [L] and ``frames``
+    (t, u, director, xyz) (frames[..., i - 1, :] = e_i), lab components.
+
+    scheme: "magnus4" (default, 4th order in t and u) or "lie-euler" (the paper's, 1st order);
+    pose: phi at the first saved time and u = 0 (default r = 0, identity frame);
+    V0(t) -> (v (3,), Omega (3,)) at u = 0. By default V0 is :func:`velocity_spline`: a cubic
+    spline through the solver's record of every accepted step, and the motion of u = 0 is
+    stepped at those steps, so the motion between saved frames (the initial fast relaxation
+    included) is resolved at the solver's own resolution.
+    Needs at least two saved times.
+    """
+    if ds.sizes["t"] < 2:
+        raise ParameterError("reconstruction needs at least two saved times")
+    pose = Pose() if pose is None else pose
+    dims = ("t", "u", "component")
+    R, r = integrate_phi(
+        ds["t"].values,
+        ds["u"].values,
+        ds["h"].transpose(*dims).values,
+        ds["Pi"].transpose(*dims).values,
+        velocity_spline(ds) if V0 is None else V0,
+        scheme,
+        pose,
+        t_base=ds["t_step"].values if "t_step" in ds.coords else None,
+    )
+    out = ds.assign_coords(xyz=["x", "y", "z"], director=[1, 2, 3]).assign(
+        r=(("t", "u", "xyz"), r, {"long_name": "centreline r (lab components)", "units": "L"}),
+        frames=(("t", "u", "director", "xyz"), np.swapaxes(R, -1, -2), {"long_name": "directors e_i (lab components)", "units": "1"}),
+    )
+    out.attrs.update(
+        reconstruction_scheme=scheme,
+        reconstruction_V0="user" if V0 is not None else "cubic spline of saved v, Omega at u = 0",
+        reconstruction_pose_R=pose.R.ravel().tolist(),
+        reconstruction_pose_r=pose.r.tolist(),
+    )
+    return out
+
+
+# ----------------------------------------------------------------------------
+# Observables (need ``r`` and ``frames``: see :func:`reconstruct_dataset`)
+# ----------------------------------------------------------------------------
+
+
+def _mass_weights(u: np.ndarray) -> np.ndarray:
+    """Trapezoidal weights (N+1,) of the uniform mass per unit u, summing to 1."""
+    du = np.diff(u)
+    w = np.zeros(u.size)
+    w[:-1] += 0.5 * du
+    w[1:] += 0.5 * du
+    return w / w.sum()
+
+
+def centre_of_mass(ds: xr.Dataset) -> xr.DataArray:
+    """Centre of mass (t, xyz) [L]: the mass-weighted mean of r over the rod."""
+    w = _mass_weights(ds["u"].values)
+    return xr.DataArray(np.einsum("u,tux->tx", w, ds["r"].transpose("t", "u", "xyz").values), coords={"t": ds["t"], "xyz": ds["xyz"]})
+
+
+def centre_of_mass_velocity(ds: xr.Dataset) -> xr.DataArray:
+    """Centre-of-mass velocity (t, xyz) [L/T]: second-order differences over the saved times."""
+    X = centre_of_mass(ds)
+    return X.copy(data=np.gradient(X.values, ds["t"].values, axis=0, edge_order=2))
+
+
+def end_to_end(ds: xr.Dataset) -> xr.DataArray:
+    """End-to-end vector r(t, L) - r(t, 0) (t, xyz) [L]."""
+    r = ds["r"]
+    return r.isel(u=-1, drop=True) - r.isel(u=0, drop=True)
+
+
+def _last_frames(ds: xr.Dataset) -> slice:
+    """The saved frames in the last 10% of the run (at least two)."""
+    start = observables.window(ds).start
+    return slice(max(0, min(start, ds.sizes["t"] - 2)), None)
+
+
+def rigid_motion(ds: xr.Dataset, window: slice | None = None) -> RigidMotion:
+    """The rigid motion best fitting the rod over the saved times ``window`` (index slice;
+    default: last 10% of the run): the mean centre-of-mass velocity, and the mean lab angular
+    velocity of the rotations that best map each saved configuration onto the next (weighted
+    Kabsch fit of centreline and directors, :data:`DIRECTOR_WEIGHT`). Warns when a rotation
+    between frames exceeds :data:`MAX_FRAME_ROTATION` (output too sparse to resolve it)."""
+    sel = ds.isel(t=_last_frames(ds) if window is None else window)
+    t, u = sel["t"].values, sel["u"].values
+    if t.size < 2:
+        raise ParameterError("the rigid-motion fit needs at least two saved times")
+    w = _mass_weights(u)
+    r = sel["r"].transpose("t", "u", "xyz").values
+    e = sel["frames"].transpose("t", "u", "director", "xyz").values
+    c = np.einsum("u,tux->tx", w, r)
+    d = r - c[:, None]
+    ell2 = DIRECTOR_WEIGHT * (u[-1] - u[0]) ** 2
+    H = np.einsum("u,kum,kun->kmn", w, d[:-1], d[1:]) + ell2 * np.einsum("u,kuim,kuin->kmn", w, e[:-1], e[1:])
+    U, _, Vt = np.linalg.svd(H)
+    flip = np.ones(U.shape[:-1])
+    flip[:, -1] = np.sign(np.linalg.det(U @ Vt))
+    Q = np.swapaxes(Vt, -1, -2) @ (flip[..., None] * np.swapaxes(U, -1, -2))
+    dtheta = so3_log(Q)
+    if np.linalg.norm(dtheta, axis=-1).max(initial=0.0) > MAX_FRAME_ROTATION:
+        warnings.warn("the rod turns more than pi/2 between saved frames: the angular velocity may alias", stacklevel=2)
+    duration = t[-1] - t[0]
+    return RigidMotion((c[-1] - c[0]) / duration, dtheta.sum(axis=0) / duration)
+
+
+def displacement_per_period(ds: xr.Dataset, period: float) -> np.ndarray:
+    """Net centre-of-mass displacement (3,) [L] over the last ``period`` [T] of the run, for a
+    periodic gait (centre of mass interpolated in t by a cubic spline)."""
+    t = ds["t"].values
+    if not (np.isfinite(period) and 0 < period <= t[-1] - t[0]):
+        raise ParameterError(f"period={period} must be in (0, {t[-1] - t[0]}] (the run's duration)")
+    X = CubicSpline(t, centre_of_mass(ds).values, axis=0)
+    return X(t[-1]) - X(t[-1] - period)
+
+
+def reconstruction_summary(ds: xr.Dataset, window: slice | None = None) -> dict[str, object]:
+    """Rigid-motion observables over the saved times ``window`` (default: the last 10% of the
+    run), reconstructing with "magnus4" if ``ds`` has no ``r``: ``com_speed`` [L/T] and
+    ``com_velocity``, ``rotation_rate`` [1/T] and ``angular_velocity`` (lab) of the best rigid
+    fit, and the final ``end_to_end_distance`` [L]."""
+    if "r" not in ds:
+        ds = reconstruct_dataset(ds)
+    motion = rigid_motion(ds, window)
+    return {
+        "com_speed": float(np.linalg.norm(motion.velocity)),
+        "com_velocity": motion.velocity.tolist(),
+        "rotation_rate": float(np.linalg.norm(motion.angular_velocity)),
+        "angular_velocity": motion.angular_velocity.tolist(),
+        "end_to_end_distance": float(np.linalg.norm(end_to_end(ds).values[-1])),
+    }

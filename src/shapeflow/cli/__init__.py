@@ -1,0 +1,1 @@
+"""Stage 9, the ``shapeflow`` command line: one module per command group."""

@@ -1,0 +1,284 @@
+"""The ``shapeflow`` command line (also ``python -m shapeflow``); exit codes in :mod:`.cli_common`."""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from shapeflow._version import __version__
+from shapeflow.cli import profiles as cli_profiles
+from shapeflow.cli import reconstruct as cli_reconstruct
+from shapeflow.cli import stability as cli_stability
+from shapeflow.cli import steady as cli_steady
+from shapeflow.cli import sweep as cli_sweep
+from shapeflow.cli import viz as cli_viz
+from shapeflow.cli import reconstruct as cli_reconstruct
+from shapeflow.cli import stability as cli_stability
+from shapeflow.cli import steady as cli_steady
+from shapeflow.cli import sweep as cli_sweep
+from shapeflow.cli import viz as cli_viz
+from shapeflow.cli.common import EXIT_SOLVER, fail, refuse_bad_input
+from shapeflow.model.params import PRESETS, ParameterError
+
+app = typer.Typer(
+    help="Shape-space dynamics of nonreciprocal active rods.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"shapeflow {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def main_options(
+    version: Annotated[
+        Optional[bool], typer.Option("--version", callback=_version, is_eager=True, help="Print the version.")
+    ] = None,
+) -> None:
+    """Shape-space dynamics of nonreciprocal active rods."""
+
+
+def _progress_bar(t_end: float, quiet: bool):
+    """A context manager yielding progress(t) for the integrator (a rich bar on stderr)."""
+    from contextlib import contextmanager
+
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    @contextmanager
+    def bar():
+        if quiet:
+            yield None
+            return
+        columns = (
+            TextColumn("integrating"),
+            BarColumn(),
+            TextColumn("t = {task.completed:.4g} / {task.total:.4g}"),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+        )
+        with Progress(*columns, console=Console(stderr=True), transient=False) as progress:
+            task = progress.add_task("run", total=t_end)
+            yield lambda t: progress.update(task, completed=t)
+
+    return bar()
+
+
+def _split_activities(activities: dict[str, str | None], profile: list[str]) -> tuple[dict[str, float], dict[str, str]]:
+    """Numbers become parameters, anything else an expression profile; NAME=EXPR adds profiles."""
+    numbers, profiles = {}, {}
+    for name, text in activities.items():
+        if text is None:
+            continue
+        try:
+            numbers[name] = float(text)
+        except ValueError:
+            profiles[name] = text
+    for item in profile:
+        name, sep, text = item.partition("=")
+        if not sep or not text.strip():
+            raise ParameterError(f"--profile {item!r}: expected NAME=EXPR, e.g. alpha='50 + 20*sin(2*pi*t/0.1)'")
+        profiles[name.strip()] = text
+    return numbers, profiles
+
+
+class StopOnSignal:
+    """Context manager: SIGINT/SIGTERM set ``reason`` (polled by the integrator) instead of killing."""
+
+    EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}
+
+    def __init__(self) -> None:
+        self.reason: str | None = None
+
+    def __enter__(self) -> "StopOnSignal":
+        self._saved = {sig: signal.signal(sig, self._handle) for sig in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for sig, handler in self._saved.items():
+            signal.signal(sig, handler)
+
+    def _handle(self, signum: int, frame) -> None:
+        self.reason = signal.Signals(signum).name
+
+    def __call__(self) -> str | None:
+        return self.reason
+
+
+@app.command()
+@refuse_bad_input
+def run(
+    preset: Annotated[Optional[str], typer.Option(help=f"Paper regime: {', '.join(PRESETS)}.")] = None,
+    alpha: Annotated[Optional[str], typer.Option(help="Active force alpha [kR_perp/L^2]: a number or an expression in u, t.")] = None,
+    beta: Annotated[Optional[str], typer.Option(help="Polar active torque beta [kR_perp/L]: a number or an expression in u, t.")] = None,
+    delta: Annotated[Optional[str], typer.Option(help="Chiral active torque delta [kR_perp/L]: a number or an expression in u, t.")] = None,
+    eps: Annotated[Optional[str], typer.Option(help="Odd active force eps [kR_perp/L^2]: a number or an expression in u, t.")] = None,
+    n: Annotated[int, typer.Option(help="Grid intervals N.")] = 100,
+    spacing: Annotated[str, typer.Option(help="Grid spacing: uniform or clustered.")] = "uniform",
+    rtol: Annotated[float, typer.Option(help="Relative tolerance.")] = 1e-6,
+    atol: Annotated[float, typer.Option(help="Absolute tolerance.")] = 1e-9,
+    method: Annotated[
+        Optional[str], typer.Option(help="Time stepper: rodas5 (order 5) or rodas4 [default: SolverSettings().method].")
+    ] = None,
+    t_end: Annotated[float, typer.Option(help="Final time [T].")] = 0.5,
+    n_out: Annotated[Optional[int], typer.Option(help="Number of output intervals (default 200).")] = None,
+    dt_out: Annotated[Optional[float], typer.Option(help="Output interval [T] (instead of --n-out).")] = None,
+    ic: Annotated[str, typer.Option(help="Initial condition: paper or random.")] = "paper",
+    seed: Annotated[int, typer.Option(help="Seed of the random initial condition.")] = 0,
+    max_steps: Annotated[int, typer.Option(help="Step budget of the whole run.")] = 5_000_000,
+    out: Annotated[Optional[Path], typer.Option(help="Output NetCDF file [default: run.nc, or the resumed file].")] = None,
+    checkpoint_every: Annotated[
+        Optional[float], typer.Option(help="Write the run so far to --out every DT of simulated time.")
+    ] = None,
+    resume: Annotated[
+        Optional[Path], typer.Option(help="Continue an interrupted run file (the file defines the run).")
+    ] = None,
+    profile: Annotated[
+        Optional[list[str]],
+        typer.Option(help="NAME=EXPR: any stiffness, drag or activity as an expression in u [L] and t [T]; repeatable."),
+    ] = None,
+    reconstruct: Annotated[bool, typer.Option(help="Add the rod in space (r, frames) to the file.")] = False,
+    quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
+) -> None:
+    """Simulate the rod and write the trajectory to a NetCDF file.
+
+    SIGINT/SIGTERM stop the run cleanly: the frames so far are written, flagged
+    interrupted (resume with --resume FILE), and the exit code is 130/143.
+    """
+    from shapeflow.io.runfile import load, save
+    from shapeflow.model.grid import Grid
+    from shapeflow.model.params import Params
+    from shapeflow.numerics.stepping import SolverFailure, SolverSettings
+    from shapeflow.solve.simulate import resume as resume_run
+    from shapeflow.solve.simulate import simulate
+
+    if resume is not None:
+        given = {"preset": preset, "alpha": alpha, "beta": beta, "delta": delta, "eps": eps, "profile": profile}
+        if any(v is not None for v in given.values()):
+            raise ParameterError("--resume continues the stored run; do not give --preset or activities with it")
+        previous = load(resume)
+        out = resume if out is None else out
+        t_total = float(json.loads(previous.attrs["config_json"])["schedule"]["t_end"])
+        start = lambda **hooks: resume_run(previous, **hooks)  # noqa: E731
+    else:
+        numbers, profiles = _split_activities({"alpha": alpha, "beta": beta, "delta": delta, "eps": eps}, profile or [])
+        params = Params.preset(preset, **numbers) if preset else Params(**numbers)
+        grid = Grid(n=n, spacing=spacing)
+        settings = SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps, **({} if method is None else {"method": method}))
+        if not (math.isfinite(t_end) and t_end > 0):
+            raise ParameterError(f"t_end={t_end} must be finite and > 0")
+        out = Path("run.nc") if out is None else out
+        t_total = t_end
+
+        def start(**hooks):
+            return simulate(
+                params, t_end, n_out=n_out, dt_out=dt_out, grid=grid, settings=settings, y0=ic, seed=seed,
+                profiles=profiles, **hooks,
+            )  # fmt: skip
+
+    with _progress_bar(t_total, quiet) as progress, StopOnSignal() as stop:
+        try:
+            ds = start(
+                progress=progress,
+                checkpoint=lambda partial: save(partial, out),
+                checkpoint_every=checkpoint_every,
+                should_stop=stop,
+            )
+        except SolverFailure as failure:
+            save(failure.dataset, out)
+            code = StopOnSignal.EXIT_CODES.get(stop.reason, EXIT_SOLVER)
+            fail(f"{failure}; partial trajectory written to {out}", code)
+    if reconstruct:
+        from shapeflow.analysis.reconstruct import reconstruct_dataset
+
+        ds = reconstruct_dataset(ds)
+    save(ds, out)
+    if not quiet:
+        typer.echo(f"wrote {out} ({ds.sizes['t']} frames, solver {ds.attrs['stat_solver_wall_s']:.3g} s)", err=True)
+
+
+@app.command()
+@refuse_bad_input
+def summary(
+    path: Annotated[Path, typer.Argument(help="A run file written by 'shapeflow run'.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """Print the observables of a run (speed, rotation, curvature, solver cost)."""
+    from shapeflow.analysis.summary import summary as compute_summary
+    from shapeflow.io.runfile import load
+
+    result = compute_summary(load(path))
+    if as_json:
+        typer.echo(json.dumps(result))
+        return
+    for key, value in result.items():
+        if not isinstance(value, dict):
+            typer.echo(f"{key:>22}  {value:.6g}" if isinstance(value, float) else f"{key:>22}  {value}")
+
+
+#: The demo's runs: preset and final time [T].
+DEMO_RUNS = {"u-shape": 0.5, "hairpin": 0.6, "limit-cycle": 0.5, "chaos": 0.1}
+
+
+@app.command()
+@refuse_bad_input
+def demo(
+    out: Annotated[Path, typer.Option(help="Folder for the runs, figures and summaries.")] = Path("results"),
+    quiet: Annotated[bool, typer.Option(help="No progress bars.")] = False,
+) -> None:
+    """Simulate the paper's four regimes (N = 100) and write runs, figures and a summary table."""
+    from shapeflow.analysis.summary import summary as compute_summary
+    from shapeflow.io.runfile import save
+    from shapeflow.model.params import Params
+    from shapeflow.solve.simulate import simulate
+    from shapeflow.viz.plot import overview
+
+    out.mkdir(parents=True, exist_ok=True)
+    rows = {}
+    for preset, t_end in DEMO_RUNS.items():
+        with _progress_bar(t_end, quiet) as progress:
+            ds = simulate(Params.preset(preset), t_end, n_out=400, progress=progress)
+        save(ds, out / f"{preset}.nc")
+        overview(ds, out / f"{preset}.png")
+        rows[preset] = compute_summary(ds)
+    (out / "summary.json").write_text(json.dumps(rows, indent=2))
+    typer.echo(f"{'preset':>12} {'speed':>9} {'|Omega|':>9} {'kappa_bar':>9} {'dkappa/dt':>9} {'steps':>7} {'solver s':>8}")
+    for preset, r in rows.items():
+        typer.echo(
+            f"{preset:>12} {r['speed_mean']:9.4g} {r['angular_speed_mean']:9.4g} {r['kappa_bar']:9.4g} "
+            f"{r['dkappa_dt_mean']:9.3g} {r['n_steps']:7d} {r['solver_wall_s']:8.3f}"
+        )
+    typer.echo(f"runs (*.nc), figures (*.png) and summary.json are in {out}/")
+
+
+cli_reconstruct.register(app)
+cli_steady.register(app)
+cli_viz.register(app)
+cli_sweep.register(app)
+cli_profiles.register(cli_stability.app)
+app.add_typer(cli_stability.app, name="stability")
+
+
+def main() -> None:
+    """Entry point of the console script."""
+    try:
+        app()
+    except KeyboardInterrupt:
+        typer.echo("interrupted", err=True)
+        sys.exit(130)

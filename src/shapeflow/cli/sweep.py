@@ -1,0 +1,213 @@
+"""``shapeflow sweep`` and ``shapeflow phase-diagram``: parameter sweeps and their classified plane.
+
+Exit codes (as :mod:`shapeflow.cli.common`): 0 every point computed, 2 refused input (nothing
+computed), 3 some points are recorded as failed (their diagnoses are in the store), 130/143
+interrupted by SIGINT/SIGTERM (every finished point is stored; rerun the same command to go on).
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from shapeflow.cli.common import EXIT_SOLVER, fail, refuse_bad_input
+
+EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
+
+Spec = Annotated[str, typer.Option(help="A value, or a:b:k for k evenly spaced values from a to b inclusive.")]
+
+
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM arrived during a sweep (a BaseException, like KeyboardInterrupt, so that
+    no handler of task errors records it as a point's failure)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+@contextmanager
+def _stop_on_signals() -> Iterator[None]:
+    """SIGINT/SIGTERM raise :class:`Interrupted` in the driver (the workers ignore SIGINT)."""
+
+    def handle(signum: int, frame: object) -> None:
+        raise Interrupted(signum)
+
+    saved = {sig: signal.signal(sig, handle) for sig in EXIT_CODES}
+    try:
+        yield
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+
+
+def _progress(quiet: bool):
+    """A context manager yielding progress(report) for :func:`shapeflow.sweep.driver.run_sweep`: a rich
+    bar on stderr with points done, failed and the estimated time left."""
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    @contextmanager
+    def bar():
+        if quiet:
+            yield None
+            return
+        columns = (
+            TextColumn("sweep"), BarColumn(), MofNCompleteColumn(), TextColumn("failed {task.fields[failed]}"),
+            TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
+        )  # fmt: skip
+        with Progress(*columns, console=Console(stderr=True)) as progress:
+            task = progress.add_task("points", total=None, failed=0)
+
+            def update(report) -> None:
+                progress.update(
+                    task, total=report.total - report.skipped, completed=report.computed, failed=report.failed
+                )
+
+            yield update
+
+    return bar()
+
+
+def _counts_table(counts: dict[str, int]) -> str:
+    rows = [("class", "points"), *counts.items(), ("total", sum(counts.values()))]
+    return "\n".join(f"{name:<16}{n:>8}" for name, n in rows)
+
+
+@refuse_bad_input
+def sweep(
+    store: Annotated[Path, typer.Option(help="The sweep's store (a directory, e.g. sweep.zarr).")],
+    alpha: Spec = "0",
+    beta: Spec = "0",
+    delta: Spec = "0",
+    eps: Spec = "0",
+    t_end: Annotated[float, typer.Option(help="Run length per point [T].")] = 0.5,
+    n: Annotated[int, typer.Option(help="Grid intervals N.")] = 100,
+    n_out: Annotated[int, typer.Option(help="Output intervals per run (the classifier's time resolution).")] = 2000,
+    rtol: Annotated[float, typer.Option(help="Relative tolerance.")] = 1e-6,
+    atol: Annotated[float, typer.Option(help="Absolute tolerance.")] = 1e-9,
+    max_steps: Annotated[int, typer.Option(help="Step budget per run.")] = 5_000_000,
+    lyapunov_t: Annotated[
+        float, typer.Option(help="Run length of the Lyapunov exponent per point [T] (0: none).")
+    ] = 0.0,
+    workers: Annotated[
+        int | None, typer.Option(help="Local worker processes [default: one per core]; 0: in this process.")
+    ] = None,
+    scheduler: Annotated[str | None, typer.Option(help="Run on this Dask cluster (tcp://HOST:PORT).")] = None,
+    retry_failed: Annotated[bool, typer.Option(help="Also recompute points stored as failed.")] = False,
+    quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the counts as one JSON object.")] = False,
+) -> None:
+    """Run every point of the grid (the Cartesian product of the four activities), storing each
+    point's attractor, period, speed, rotation rate, kappa_bar, kymograph and solver statistics as
+    it finishes. Rerunning the same command computes only what the store lacks."""
+    from shapeflow.model.params import ParameterError
+    from shapeflow.numerics.stepping import SolverSettings
+    from shapeflow.sweep.driver import (
+        DaskExecutor,
+        InlineExecutor,
+        LocalExecutor,
+        SweepSettings,
+        SweepStore,
+        grid_points,
+        parse_values,
+        run_sweep,
+    )
+    from shapeflow.viz.phase_plots import class_counts
+
+    axes = {
+        name: parse_values(spec, name)
+        for name, spec in (("alpha", alpha), ("beta", beta), ("delta", delta), ("eps", eps))
+    }
+    settings = SweepSettings(
+        t_end=t_end, n=n, n_out=n_out, solver=SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps),
+        lyapunov_t=lyapunov_t,
+    )  # fmt: skip
+    if scheduler and workers is not None:
+        raise ParameterError("give --workers (local pool) or --scheduler (Dask cluster), not both")
+    points = grid_points(axes)
+    target = SweepStore(store, settings)
+    if scheduler:
+        executor = DaskExecutor(scheduler)
+    else:
+        executor = InlineExecutor() if workers == 0 else LocalExecutor(workers)
+    try:
+        with _stop_on_signals(), executor, _progress(quiet) as progress:
+            report = run_sweep(target, points, executor, progress, retry_failed)
+    except Interrupted as stop:
+        kept = len(target.records())
+        fail(
+            f"sweep interrupted ({stop}) with {kept} of {len(points)} points stored in {store}: "
+            "rerun the same command to go on",
+            EXIT_CODES[stop.signum],
+        )
+    view = target.write_view()
+    counts = class_counts(view)
+    if as_json:
+        typer.echo(json.dumps({"report": report.as_dict(), "counts": counts, "store": str(store)}))
+    else:
+        typer.echo(_counts_table(counts))
+        typer.echo(
+            f"{report.total} points: {report.skipped} already stored, {report.computed} computed "
+            f"({report.failed} failed, {report.retried} retries) in {report.wall_s:.1f} s; store {store}"
+        )
+    if report.failed:
+        fail(f"{report.failed} points failed; their diagnoses are in {store} (message, history)", EXIT_SOLVER)
+
+
+@refuse_bad_input
+def phase_diagram(
+    store: Annotated[Path, typer.Argument(help="A store written by 'shapeflow sweep'.")],
+    out: Annotated[Path, typer.Option(help="Figure file (PNG, SVG, PDF by suffix).")] = Path("phase.png"),
+    x: Annotated[str, typer.Option(help="Horizontal axis (an activity).")] = "alpha",
+    y: Annotated[str, typer.Option(help="Vertical axis (an activity).")] = "beta",
+    boundaries: Annotated[
+        bool, typer.Option(help="Draw the linear-stability curves ((alpha, beta), delta = eps = 0).")
+    ] = True,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the counts as one JSON object.")] = False,
+) -> None:
+    """Draw the classified plane of a sweep (with the linear-stability curves of the (alpha, beta)
+    plane over it, like Fig. 3g) and print the number of points of each class."""
+    from shapeflow.sweep.driver import SweepStore
+    from shapeflow.viz.phase_plots import (
+        class_counts,
+        phase_diagram_figure,
+        plane_axes,
+        stability_curves,
+    )
+
+    view = SweepStore.open(store).write_view()
+    if view.sizes["point"] == 0:
+        fail(f"{store} holds no points yet")
+    plane_axes(view, x, y)
+    curves = stability_curves(view) if boundaries and (x, y) == ("alpha", "beta") else None
+    path = phase_diagram_figure(view, out, x, y, curves)
+    counts = class_counts(view)
+    if as_json:
+        typer.echo(json.dumps({"counts": counts, "figure": str(path), "boundaries": curves is not None}))
+        return
+    typer.echo(_counts_table(counts))
+    missing = boundaries and curves is None
+    typer.echo(
+        f"figure: {path}"
+        + (" (no stability curves: not the (alpha, beta) plane at delta = eps = 0)" if missing else "")
+    )
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``sweep`` and ``phase-diagram`` commands to ``app``."""
+    app.command("sweep")(sweep)
+    app.command("phase-diagram")(phase_diagram)

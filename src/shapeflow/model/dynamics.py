@@ -1,0 +1,409 @@
+"""The shape-space right-hand side N(E) of the paper (SM Eq. S5 and "Numerical methods").
+
+This module is the only place with the physics. With D = d/du + Pi x and e1 = (1, 0, 0):
+
+    F = kT (h - e1),  M = kR Pi                        (linear elasticity)
+    f = e1 x (alpha Pi + eps Pi x e1)                   (active force density)
+    m = e1 x (delta Pi + beta Pi x e1)                  (active torque density)
+    gT v     = D F + f                                  (force balance)
+    gR Omega = D M + h x F + m                          (torque balance)
+    dh/dt  = D v + h x Omega,   dPi/dt = D Omega        (compatibility)
+
+with h = e1, Pi = 0 at u = 0 and u = L (stress-free ends). All vectors are
+frame components. Discretisation (second order, conservative): F, M, f, m on
+the nodes; v, Omega on the cell midpoints from centred differences and
+midpoint averages; dh/dt, dPi/dt on the interior nodes from centred
+differences of the midpoint velocities (see :mod:`shapeflow.model.grid`).
+
+The unknown vector ``y`` (length 6 (N-1)) holds, node by node over the
+interior nodes, (w1, w2, w3, Pi1, Pi2, Pi3) with w = h - e1, the strain from
+the straight rod, so that the straight rod is y = 0 exactly.
+
+``_fields`` states the discretisation with whole-array numpy operations
+(``rhs_numpy``: the benchmark's baseline and the tests' reference); the compiled
+kernels (``rhs``, ``jacobian_into``) evaluate the same formulas node by node
+without temporaries, and the analytic block-tridiagonal Jacobian is their
+exact derivative.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse
+from numba import njit
+
+from shapeflow.model.grid import Grid
+from shapeflow.model.params import Params
+
+#: Row indices of the coefficient table (see :data:`shapeflow.model.params.COEF_ROWS`).
+KT1, KT2, KR1, KR2, GT, GR, ALPHA, BETA, DELTA, EPS = range(10)
+
+
+def _fields(y, coef, dm, dn):
+    """Rates and velocities from the interior state.
+
+    y: (6 (N-1),); coef: (10, N+1); dm: (N,); dn: (N-1,).
+    Returns (ydot (N-1, 6), v (N, 3), Omega (N, 3)), velocities on cell midpoints.
+    """
+    n = dm.shape[0]
+    x = y.reshape((n - 1, 6))
+    W = np.zeros((n + 1, 3), dtype=y.dtype)
+    P = np.zeros((n + 1, 3), dtype=y.dtype)
+    W[1:-1] = x[:, 0:3]
+    P[1:-1] = x[:, 3:6]
+
+    F = np.empty((n + 1, 3), dtype=y.dtype)
+    M = np.empty((n + 1, 3), dtype=y.dtype)
+    fa = np.zeros((n + 1, 3), dtype=y.dtype)
+    ma = np.zeros((n + 1, 3), dtype=y.dtype)
+    F[:, 0] = coef[KT1] * W[:, 0]
+    F[:, 1] = coef[KT2] * W[:, 1]
+    F[:, 2] = coef[KT2] * W[:, 2]
+    M[:, 0] = coef[KR1] * P[:, 0]
+    M[:, 1] = coef[KR2] * P[:, 1]
+    M[:, 2] = coef[KR2] * P[:, 2]
+    fa[:, 1] = -coef[ALPHA] * P[:, 2] + coef[EPS] * P[:, 1]
+    fa[:, 2] = coef[ALPHA] * P[:, 1] + coef[EPS] * P[:, 2]
+    ma[:, 1] = -coef[DELTA] * P[:, 2] + coef[BETA] * P[:, 1]
+    ma[:, 2] = coef[DELTA] * P[:, 1] + coef[BETA] * P[:, 2]
+
+    Pb = 0.5 * (P[1:] + P[:-1])
+    Fb = 0.5 * (F[1:] + F[:-1])
+    Mb = 0.5 * (M[1:] + M[:-1])
+    Hb = 0.5 * (W[1:] + W[:-1])
+    Hb[:, 0] += 1.0
+    gT = 0.5 * (coef[GT, 1:] + coef[GT, :-1])
+    gR = 0.5 * (coef[GR, 1:] + coef[GR, :-1])
+    v = ((F[1:] - F[:-1]) / dm[:, None] + np.cross(Pb, Fb) + 0.5 * (fa[1:] + fa[:-1])) / gT[:, None]
+    Om = (
+        (M[1:] - M[:-1]) / dm[:, None] + np.cross(Pb, Mb) + np.cross(Hb, Fb) + 0.5 * (ma[1:] + ma[:-1])
+    ) / gR[:, None]
+
+    Pi = P[1:-1]
+    Hi = W[1:-1].copy()
+    Hi[:, 0] += 1.0
+    vn = 0.5 * (v[1:] + v[:-1])
+    On = 0.5 * (Om[1:] + Om[:-1])
+    ydot = np.empty((n - 1, 6), dtype=y.dtype)
+    ydot[:, 0:3] = (v[1:] - v[:-1]) / dn[:, None] + np.cross(Pi, vn) + np.cross(Hi, On)
+    ydot[:, 3:6] = (Om[1:] - Om[:-1]) / dn[:, None] + np.cross(Pi, On)
+    return ydot, v, Om
+
+
+def _rhs(y, coef, dm, dn):
+    """dy/dt, shape (6 (N-1),)."""
+    return _fields(y, coef, dm, dn)[0].reshape(-1)
+
+
+rhs_numpy = _rhs  # plain numpy: the benchmark's baseline and the tests' reference
+
+
+# ----------------------------------------------------------------------------
+# Compiled kernels: the same discretisation as _fields, node by node without
+# temporaries (the tests check that both agree to round-off).
+# ----------------------------------------------------------------------------
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _cross(a0, a1, a2, b0, b1, b2):
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _node(y, j, n):
+    """(w, Pi) at node j as six scalars; zero at the two end nodes."""
+    if j == 0 or j == n:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    b = 6 * (j - 1)
+    return y[b], y[b + 1], y[b + 2], y[b + 3], y[b + 4], y[b + 5]
+
+
+@njit(cache=True, error_model="numpy")
+def midpoint_velocities(y, coef, dm, V):
+    """(v, Omega) on the N cell midpoints into V (N, 6)."""
+    n = dm.shape[0]
+    for k in range(n):
+        wl0, wl1, wl2, pl0, pl1, pl2 = _node(y, k, n)
+        wr0, wr1, wr2, pr0, pr1, pr2 = _node(y, k + 1, n)
+        r = k + 1
+        Fl0, Fl1, Fl2 = coef[KT1, k] * wl0, coef[KT2, k] * wl1, coef[KT2, k] * wl2
+        Fr0, Fr1, Fr2 = coef[KT1, r] * wr0, coef[KT2, r] * wr1, coef[KT2, r] * wr2
+        Ml0, Ml1, Ml2 = coef[KR1, k] * pl0, coef[KR2, k] * pl1, coef[KR2, k] * pl2
+        Mr0, Mr1, Mr2 = coef[KR1, r] * pr0, coef[KR2, r] * pr1, coef[KR2, r] * pr2
+        f1 = 0.5 * (-coef[ALPHA, k] * pl2 + coef[EPS, k] * pl1 - coef[ALPHA, r] * pr2 + coef[EPS, r] * pr1)
+        f2 = 0.5 * (coef[ALPHA, k] * pl1 + coef[EPS, k] * pl2 + coef[ALPHA, r] * pr1 + coef[EPS, r] * pr2)
+        m1 = 0.5 * (-coef[DELTA, k] * pl2 + coef[BETA, k] * pl1 - coef[DELTA, r] * pr2 + coef[BETA, r] * pr1)
+        m2 = 0.5 * (coef[DELTA, k] * pl1 + coef[BETA, k] * pl2 + coef[DELTA, r] * pr1 + coef[BETA, r] * pr2)
+        P0, P1, P2 = 0.5 * (pl0 + pr0), 0.5 * (pl1 + pr1), 0.5 * (pl2 + pr2)
+        F0, F1, F2 = 0.5 * (Fl0 + Fr0), 0.5 * (Fl1 + Fr1), 0.5 * (Fl2 + Fr2)
+        M0, M1, M2 = 0.5 * (Ml0 + Mr0), 0.5 * (Ml1 + Mr1), 0.5 * (Ml2 + Mr2)
+        H0, H1, H2 = 1.0 + 0.5 * (wl0 + wr0), 0.5 * (wl1 + wr1), 0.5 * (wl2 + wr2)
+        inv_d = 1.0 / dm[k]
+        igT = 2.0 / (coef[GT, k] + coef[GT, r])
+        igR = 2.0 / (coef[GR, k] + coef[GR, r])
+        c0, c1, c2 = _cross(P0, P1, P2, F0, F1, F2)
+        V[k, 0] = ((Fr0 - Fl0) * inv_d + c0) * igT
+        V[k, 1] = ((Fr1 - Fl1) * inv_d + c1 + f1) * igT
+        V[k, 2] = ((Fr2 - Fl2) * inv_d + c2 + f2) * igT
+        c0, c1, c2 = _cross(P0, P1, P2, M0, M1, M2)
+        d0, d1, d2 = _cross(H0, H1, H2, F0, F1, F2)
+        V[k, 3] = ((Mr0 - Ml0) * inv_d + c0 + d0) * igR
+        V[k, 4] = ((Mr1 - Ml1) * inv_d + c1 + d1 + m1) * igR
+        V[k, 5] = ((Mr2 - Ml2) * inv_d + c2 + d2 + m2) * igR
+
+
+@njit(cache=True, error_model="numpy")
+def rhs_from_velocities(y, dn, V, out):
+    """dy/dt into out (6 (N-1),) from the midpoint velocities V (N, 6)."""
+    for i in range(dn.shape[0]):
+        b = 6 * i
+        w0, w1, w2 = y[b], y[b + 1], y[b + 2]
+        p0, p1, p2 = y[b + 3], y[b + 4], y[b + 5]
+        inv_d = 1.0 / dn[i]
+        vb0, vb1, vb2 = 0.5 * (V[i, 0] + V[i + 1, 0]), 0.5 * (V[i, 1] + V[i + 1, 1]), 0.5 * (V[i, 2] + V[i + 1, 2])
+        ob0, ob1, ob2 = 0.5 * (V[i, 3] + V[i + 1, 3]), 0.5 * (V[i, 4] + V[i + 1, 4]), 0.5 * (V[i, 5] + V[i + 1, 5])
+        a0, a1, a2 = _cross(p0, p1, p2, vb0, vb1, vb2)
+        c0, c1, c2 = _cross(1.0 + w0, w1, w2, ob0, ob1, ob2)
+        out[b] = (V[i + 1, 0] - V[i, 0]) * inv_d + a0 + c0
+        out[b + 1] = (V[i + 1, 1] - V[i, 1]) * inv_d + a1 + c1
+        out[b + 2] = (V[i + 1, 2] - V[i, 2]) * inv_d + a2 + c2
+        a0, a1, a2 = _cross(p0, p1, p2, ob0, ob1, ob2)
+        out[b + 3] = (V[i + 1, 3] - V[i, 3]) * inv_d + a0
+        out[b + 4] = (V[i + 1, 4] - V[i, 4]) * inv_d + a1
+        out[b + 5] = (V[i + 1, 5] - V[i, 5]) * inv_d + a2
+
+
+@njit(cache=True, error_model="numpy")
+def rhs_into(y, coef, dm, dn, V, out):
+    """dy/dt into out, using V (N, 6) as workspace (it ends holding the velocities)."""
+    midpoint_velocities(y, coef, dm, V)
+    rhs_from_velocities(y, dn, V, out)
+
+
+@njit(cache=True, error_model="numpy")
+def rhs(y, coef, dm, dn):
+    """Compiled dy/dt, shape (6 (N-1),)."""
+    V = np.empty((dm.shape[0], 6))
+    out = np.empty(y.shape[0])
+    rhs_into(y, coef, dm, dn, V, out)
+    return out
+
+
+# ----------------------------------------------------------------------------
+# Analytic Jacobian, block-tridiagonal with 6x6 blocks.
+# ----------------------------------------------------------------------------
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _hat(a0, a1, a2, out, r, c, s):
+    """out[r:r+3, c:c+3] += s * hat(a), hat(a) b = a x b."""
+    out[r + 0, c + 1] -= s * a2
+    out[r + 0, c + 2] += s * a1
+    out[r + 1, c + 0] += s * a2
+    out[r + 1, c + 2] -= s * a0
+    out[r + 2, c + 0] -= s * a1
+    out[r + 2, c + 1] += s * a0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _hat_diag(a0, a1, a2, k0, k1, k2, out, r, c, s):
+    """out[r:r+3, c:c+3] += s * hat(a) diag(k0, k1, k2)."""
+    out[r + 0, c + 1] -= s * a2 * k1
+    out[r + 0, c + 2] += s * a1 * k2
+    out[r + 1, c + 0] += s * a2 * k0
+    out[r + 1, c + 2] -= s * a0 * k2
+    out[r + 2, c + 0] -= s * a1 * k0
+    out[r + 2, c + 1] += s * a0 * k1
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _midpoint_block(P, F, M, H, coef, j, sigma, dmk, igT, igR, out):
+    """d(v, Omega)_k / d(w, Pi)_j for node j next to midpoint k, into out (6, 6).
+
+    P, F, M, H: midpoint averages (3,); sigma = -1 (left node) or +1 (right node).
+    """
+    out[:, :] = 0.0
+    t1, t2, r1, r2 = coef[KT1, j], coef[KT2, j], coef[KR1, j], coef[KR2, j]
+    d = sigma / dmk
+    out[0, 0] = d * t1
+    out[1, 1] = d * t2
+    out[2, 2] = d * t2
+    out[3, 3] = d * r1
+    out[4, 4] = d * r2
+    out[5, 5] = d * r2
+    _hat_diag(P[0], P[1], P[2], t1, t2, t2, out, 0, 0, 0.5)  # v: P x F, the F part
+    _hat(F[0], F[1], F[2], out, 0, 3, -0.5)  # v: P x F, the P part
+    _hat_diag(P[0], P[1], P[2], r1, r2, r2, out, 3, 3, 0.5)  # Om: P x M, the M part
+    _hat(M[0], M[1], M[2], out, 3, 3, -0.5)  # Om: P x M, the P part
+    _hat_diag(H[0], H[1], H[2], t1, t2, t2, out, 3, 0, 0.5)  # Om: H x F, the F part
+    _hat(F[0], F[1], F[2], out, 3, 0, -0.5)  # Om: H x F, the H part
+    # active densities (linear in Pi), averaged onto the midpoint
+    al, be, de, ep = coef[ALPHA, j], coef[BETA, j], coef[DELTA, j], coef[EPS, j]
+    out[1, 4] += 0.5 * ep
+    out[1, 5] -= 0.5 * al
+    out[2, 4] += 0.5 * al
+    out[2, 5] += 0.5 * ep
+    out[4, 4] += 0.5 * be
+    out[4, 5] -= 0.5 * de
+    out[5, 4] += 0.5 * de
+    out[5, 5] += 0.5 * be
+    for b in range(6):
+        for a in range(3):
+            out[a, b] *= igT
+            out[3 + a, b] *= igR
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _node_times_block(p0, p1, p2, h0, h1, h2, a, B, out):
+    """out += G B with G = d(ydot_i)/d(v, Omega)_midpoint = [[a I + P^/2, h^/2], [0, a I + P^/2]]."""
+    for j in range(6):
+        bt0, bt1, bt2 = B[0, j], B[1, j], B[2, j]
+        bb0, bb1, bb2 = B[3, j], B[4, j], B[5, j]
+        c0, c1, c2 = _cross(p0, p1, p2, bt0, bt1, bt2)
+        d0, d1, d2 = _cross(h0, h1, h2, bb0, bb1, bb2)
+        e0, e1, e2 = _cross(p0, p1, p2, bb0, bb1, bb2)
+        out[0, j] += a * bt0 + 0.5 * (c0 + d0)
+        out[1, j] += a * bt1 + 0.5 * (c1 + d1)
+        out[2, j] += a * bt2 + 0.5 * (c2 + d2)
+        out[3, j] += a * bb0 + 0.5 * e0
+        out[4, j] += a * bb1 + 0.5 * e1
+        out[5, j] += a * bb2 + 0.5 * e2
+
+
+@njit(cache=True, error_model="numpy")
+def jacobian_into(y, coef, dm, dn, V, B, lower, diag, upper):
+    """Analytic Jacobian d(ydot)/dy as three block diagonals, in place.
+
+    V (N, 6): workspace for the midpoint velocities; B (N, 2, 6, 6): workspace.
+    lower[i] = d ydot_i / d y_{i-1} (lower[0] = 0), diag[i] = d ydot_i / d y_i,
+    upper[i] = d ydot_i / d y_{i+1} (upper[-1] = 0); each (N-1, 6, 6).
+    """
+    n = dm.shape[0]
+    midpoint_velocities(y, coef, dm, V)
+    P = np.empty(3)
+    F = np.empty(3)
+    M = np.empty(3)
+    H = np.empty(3)
+    for k in range(n):
+        wl0, wl1, wl2, pl0, pl1, pl2 = _node(y, k, n)
+        wr0, wr1, wr2, pr0, pr1, pr2 = _node(y, k + 1, n)
+        r = k + 1
+        P[0], P[1], P[2] = 0.5 * (pl0 + pr0), 0.5 * (pl1 + pr1), 0.5 * (pl2 + pr2)
+        F[0] = 0.5 * (coef[KT1, k] * wl0 + coef[KT1, r] * wr0)
+        F[1] = 0.5 * (coef[KT2, k] * wl1 + coef[KT2, r] * wr1)
+        F[2] = 0.5 * (coef[KT2, k] * wl2 + coef[KT2, r] * wr2)
+        M[0] = 0.5 * (coef[KR1, k] * pl0 + coef[KR1, r] * pr0)
+        M[1] = 0.5 * (coef[KR2, k] * pl1 + coef[KR2, r] * pr1)
+        M[2] = 0.5 * (coef[KR2, k] * pl2 + coef[KR2, r] * pr2)
+        H[0], H[1], H[2] = 1.0 + 0.5 * (wl0 + wr0), 0.5 * (wl1 + wr1), 0.5 * (wl2 + wr2)
+        igT = 2.0 / (coef[GT, k] + coef[GT, r])
+        igR = 2.0 / (coef[GR, k] + coef[GR, r])
+        if k > 0:
+            _midpoint_block(P, F, M, H, coef, k, -1.0, dm[k], igT, igR, B[k, 0])
+        if k < n - 1:
+            _midpoint_block(P, F, M, H, coef, r, 1.0, dm[k], igT, igR, B[k, 1])
+
+    ni = n - 1
+    for i in range(ni):
+        b = 6 * i
+        w0, w1, w2 = y[b], y[b + 1], y[b + 2]
+        p0, p1, p2 = y[b + 3], y[b + 4], y[b + 5]
+        a = 1.0 / dn[i]
+        lower[i, :, :] = 0.0
+        diag[i, :, :] = 0.0
+        upper[i, :, :] = 0.0
+        # midpoint i is on the left of interior node i (grid node i+1), midpoint i+1 on the right
+        if i > 0:
+            _node_times_block(p0, p1, p2, 1.0 + w0, w1, w2, -a, B[i, 0], lower[i])
+        if i < ni - 1:
+            _node_times_block(p0, p1, p2, 1.0 + w0, w1, w2, a, B[i + 1, 1], upper[i])
+        _node_times_block(p0, p1, p2, 1.0 + w0, w1, w2, -a, B[i, 1], diag[i])
+        _node_times_block(p0, p1, p2, 1.0 + w0, w1, w2, a, B[i + 1, 0], diag[i])
+        # direct dependence through Pi x vbar, h x Omegabar, Pi x Omegabar
+        vb0, vb1, vb2 = 0.5 * (V[i, 0] + V[i + 1, 0]), 0.5 * (V[i, 1] + V[i + 1, 1]), 0.5 * (V[i, 2] + V[i + 1, 2])
+        ob0, ob1, ob2 = 0.5 * (V[i, 3] + V[i + 1, 3]), 0.5 * (V[i, 4] + V[i + 1, 4]), 0.5 * (V[i, 5] + V[i + 1, 5])
+        _hat(vb0, vb1, vb2, diag[i], 0, 3, -1.0)
+        _hat(ob0, ob1, ob2, diag[i], 0, 0, -1.0)
+        _hat(ob0, ob1, ob2, diag[i], 3, 3, -1.0)
+
+
+@njit(cache=True, error_model="numpy")
+def jacobian_blocks(y, coef, dm, dn):
+    """Analytic Jacobian as (lower, diag, upper), each (N-1, 6, 6); see :func:`jacobian_into`."""
+    n = dm.shape[0]
+    lower = np.empty((n - 1, 6, 6))
+    diag = np.empty((n - 1, 6, 6))
+    upper = np.empty((n - 1, 6, 6))
+    jacobian_into(y, coef, dm, dn, np.empty((n, 6)), np.zeros((n, 2, 6, 6)), lower, diag, upper)
+    return lower, diag, upper
+
+
+def blocks_to_dense(lower: np.ndarray, diag: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Assemble block diagonals (n, 6, 6) into a dense (6n, 6n) matrix."""
+    n = diag.shape[0]
+    J = np.zeros((6 * n, 6 * n))
+    for i in range(n):
+        J[6 * i : 6 * i + 6, 6 * i : 6 * i + 6] = diag[i]
+        if i > 0:
+            J[6 * i : 6 * i + 6, 6 * i - 6 : 6 * i] = lower[i]
+        if i < n - 1:
+            J[6 * i : 6 * i + 6, 6 * i + 6 : 6 * i + 12] = upper[i]
+    return J
+
+
+def blocks_to_sparse(lower: np.ndarray, diag: np.ndarray, upper: np.ndarray) -> scipy.sparse.csc_matrix:
+    """Assemble block diagonals (n, 6, 6) into a sparse CSC (6n, 6n) matrix."""
+    n = diag.shape[0]
+    block_rows = np.concatenate([np.arange(n), np.arange(1, n), np.arange(n - 1)])
+    block_cols = np.concatenate([np.arange(n), np.arange(n - 1), np.arange(1, n)])
+    data = np.concatenate([diag, lower[1:], upper[:-1]])
+    i6 = np.arange(6)
+    rows = np.broadcast_to(6 * block_rows[:, None, None] + i6[None, :, None], data.shape)
+    cols = np.broadcast_to(6 * block_cols[:, None, None] + i6[None, None, :], data.shape)
+    return scipy.sparse.csc_matrix((data.ravel(), (rows.ravel(), cols.ravel())), shape=(6 * n, 6 * n))
+
+
+def jacobian_sparsity(n_interior: int) -> np.ndarray:
+    """Boolean block-tridiagonal sparsity pattern (6n, 6n) of the Jacobian."""
+    ones = np.ones((n_interior, 6, 6), dtype=bool)
+    return blocks_to_dense(ones, ones, ones).astype(bool)
+
+
+# ----------------------------------------------------------------------------
+# Convenience wrappers in terms of Params and Grid.
+# ----------------------------------------------------------------------------
+
+
+def straight_state(grid: Grid) -> np.ndarray:
+    """The straight rod, y = 0, shape (6 (N-1),)."""
+    return np.zeros(grid.n_unknowns)
+
+
+def evaluate(y: np.ndarray, params: Params, grid: Grid) -> np.ndarray:
+    """dy/dt at state ``y`` (compiled)."""
+    return rhs(np.ascontiguousarray(y, dtype=float), params.coefficients(grid.n + 1), grid.dm, grid.dn)
+
+
+def jacobian_dense(params: Params, grid: Grid, y: np.ndarray | None = None) -> np.ndarray:
+    """Dense Jacobian d(ydot)/dy (6 (N-1), 6 (N-1)) at ``y`` (default: the straight rod)."""
+    y = straight_state(grid) if y is None else np.ascontiguousarray(y, dtype=float)
+    return blocks_to_dense(*jacobian_blocks(y, params.coefficients(grid.n + 1), grid.dm, grid.dn))
+
+
+def node_velocities(y: np.ndarray, coef: np.ndarray, grid: Grid) -> tuple[np.ndarray, np.ndarray]:
+    """v and Omega on all N+1 nodes, (N+1, 3) each: midpoint values averaged to the
+    interior nodes and linearly extrapolated (second order) to the two ends."""
+    V = np.empty((grid.n, 6))
+    midpoint_velocities(np.ascontiguousarray(y, dtype=float), coef, grid.dm, V)
+    return _to_nodes(V[:, :3], grid), _to_nodes(V[:, 3:], grid)
+
+
+def _to_nodes(mid: np.ndarray, grid: Grid) -> np.ndarray:
+    out = np.empty((grid.n + 1, 3))
+    out[1:-1] = 0.5 * (mid[1:] + mid[:-1])
+    # midpoints at u_k + dm_k / 2: extrapolate linearly to the end nodes
+    c0 = 0.5 * grid.dm[0] / (0.5 * (grid.dm[0] + grid.dm[1]))
+    out[0] = mid[0] - c0 * (mid[1] - mid[0])
+    c1 = 0.5 * grid.dm[-1] / (0.5 * (grid.dm[-1] + grid.dm[-2]))
+    out[-1] = mid[-1] + c1 * (mid[-1] - mid[-2])
+    return out

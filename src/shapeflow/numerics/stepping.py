@@ -1,0 +1,190 @@
+"""Solver settings and the data a stepping run produces: state to resume from, step record,
+trajectory, failures, output schedule. Plain data; the integration loop is
+:mod:`shapeflow.solve.integrate`."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from shapeflow.model.params import ParameterError
+from shapeflow.numerics import rodas
+
+
+def _real(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ParameterError(f"{name}={value!r} is not a number")
+    return float(value)
+
+
+def _count(name: str, value: object) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or value != value:
+        raise ParameterError(f"{name}={value!r} must be an integer >= 1")
+    if not (math.isfinite(value) and int(value) == value and value >= 1):
+        raise ParameterError(f"{name}={value!r} must be an integer >= 1")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """Time-integration settings (times in T = gT L^4 / kR_perp).
+
+    rtol, atol: local error tolerances (per component: atol + rtol max(|y_n|, |y_n+1|), RMS norm).
+    h0: first step; h_max: largest step (default: no limit); h_min: step-collapse limit.
+    max_steps: step budget (accepted + rejected) for the whole run.
+    max_strain: largest |h - e1| component accepted at an output (beyond it the harmonic
+        elasticity of the model is meaningless and the run stops as failed).
+    chunk: outputs between progress reports.
+    method: the Rosenbrock method, one of :data:`shapeflow.numerics.rodas.METHODS`.
+    """
+
+    rtol: float = 1e-6
+    atol: float = 1e-9
+    h0: float = 1e-7
+    h_max: float = math.inf
+    h_min: float = 1e-14
+    max_steps: int = 5_000_000
+    max_strain: float = 0.5
+    chunk: int = 20
+    method: str = "rodas5"
+
+    def __post_init__(self) -> None:
+        for name in ("rtol", "atol", "h0", "h_max", "h_min", "max_strain"):
+            object.__setattr__(self, name, _real(name, getattr(self, name)))
+        for name in ("max_steps", "chunk"):
+            object.__setattr__(self, name, _count(name, getattr(self, name)))
+        if not (np.isfinite(self.rtol) and 1e-13 <= self.rtol <= 1e-1):
+            raise ParameterError(f"rtol={self.rtol} must be in [1e-13, 0.1]")
+        if not (np.isfinite(self.atol) and 0.0 < self.atol <= 1.0):
+            raise ParameterError(f"atol={self.atol} must be in (0, 1]")
+        if not (np.isfinite(self.h0) and self.h0 > 0):
+            raise ParameterError(f"h0={self.h0} must be finite and > 0")
+        if not (self.h_max > 0):
+            raise ParameterError(f"h_max={self.h_max} must be > 0")
+        if not (np.isfinite(self.h_min) and 0 < self.h_min < self.h0):
+            raise ParameterError(f"h_min={self.h_min} must be in (0, h0={self.h0})")
+        if self.method not in rodas.METHODS:
+            raise ParameterError(f"method={self.method!r} is not known; allowed: {', '.join(rodas.METHODS)}")
+        if not (np.isfinite(self.max_strain) and self.max_strain > 0):
+            raise ParameterError(f"max_strain={self.max_strain} must be finite and > 0")
+
+    def as_dict(self) -> dict[str, object]:
+        return asdict(self)
+
+
+@dataclass
+class StepperState:
+    """What the stepper needs to continue a run exactly where it stopped.
+
+    i_out: number of output frames done; h: proposed next step; ctrl (2,): step-size
+    controller memory; stats (rodas.N_STATS,) int64 counters; wall_s: integration time so far.
+    """
+
+    i_out: int = 1
+    h: float = 0.0
+    ctrl: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    stats: np.ndarray = field(default_factory=lambda: np.zeros(rodas.N_STATS, dtype=np.int64))
+    wall_s: float = 0.0
+
+    def as_dict(self) -> dict[str, object]:
+        return {"i_out": self.i_out, "h": self.h, "ctrl": self.ctrl.tolist(), "stats": self.stats.tolist(), "wall_s": self.wall_s}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "StepperState":
+        return cls(int(d["i_out"]), float(d["h"]), np.array(d["ctrl"], float), np.array(d["stats"], np.int64), float(d["wall_s"]))
+
+
+class StepRecord:
+    """The solver's own record of the rod's base: t and (v, Omega) at u = 0 after every accepted
+    step (exact, not interpolated), for reconstructing the rigid motion between saved frames.
+    Grows as needed; ``t`` (k,), ``V`` (k, 6) are the entries so far."""
+
+    def __init__(self, capacity: int = 4096, t: np.ndarray | None = None, V: np.ndarray | None = None):
+        k = 0 if t is None else len(t)
+        self._t = np.empty(max(capacity, 2 * k))
+        self._V = np.empty((self._t.size, 6))
+        self._n = np.array([k], dtype=np.int64)
+        if k:
+            self._t[:k], self._V[:k] = t, V
+
+    def append(self, t: float, V: np.ndarray) -> None:
+        if self.full:
+            self.grow()
+        self._t[self._n[0]], self._V[self._n[0]] = t, V
+        self._n[0] += 1
+
+    def grow(self) -> None:
+        k = int(self._n[0])
+        t, V = self._t[:k], self._V[:k]
+        self._t = np.empty(2 * self._t.size)
+        self._V = np.empty((self._t.size, 6))
+        self._t[:k], self._V[:k] = t, V
+
+    @property
+    def full(self) -> bool:
+        return int(self._n[0]) == self._t.size
+
+    def buffers(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(rec_t, rec_v, rec_n) for :func:`shapeflow.numerics.rodas.advance`."""
+        return self._t, self._V, self._n
+
+    @property
+    def t(self) -> np.ndarray:
+        return self._t[: self._n[0]].copy()
+
+    @property
+    def V(self) -> np.ndarray:
+        return self._V[: self._n[0]].copy()
+
+
+#: Run status values: finished, stopped by the solver, stopped by a signal or a caller.
+COMPLETE, FAILED, INTERRUPTED = "complete", "failed", "interrupted"
+
+
+@dataclass
+class Trajectory:
+    """States Y (n_t, 6 (N-1)) at times t (n_t,) of the schedule ``t_out``, with solver statistics.
+
+    For a run that stopped early (``status`` failed or interrupted) t and Y hold the frames
+    done so far and ``stepper`` the state to resume from.
+    """
+
+    t: np.ndarray
+    Y: np.ndarray
+    t_out: np.ndarray
+    stepper: StepperState
+    stats: dict[str, object] = field(default_factory=dict)
+    status: str = COMPLETE
+    message: str = "ok"
+    record: "StepRecord | None" = None
+
+    @property
+    def complete(self) -> bool:
+        return self.status == COMPLETE
+
+
+class SolverFailure(RuntimeError):
+    """The run stopped before t_end; ``.trajectory`` holds what was computed
+    (``trajectory.status`` says whether the solver failed or the run was interrupted)."""
+
+    def __init__(self, message: str, trajectory: Trajectory):
+        super().__init__(message)
+        self.trajectory = trajectory
+
+
+def output_times(t_end: float, n_out: int | None = None, dt_out: float | None = None) -> np.ndarray:
+    """Output schedule on [0, t_end]: ``n_out`` intervals, or spacing ``dt_out`` (default 200 intervals)."""
+    if not (np.isfinite(t_end) and t_end > 0):
+        raise ParameterError(f"t_end={t_end} must be finite and > 0")
+    if n_out is not None and dt_out is not None:
+        raise ParameterError("give either n_out or dt_out, not both")
+    if dt_out is not None:
+        if not (np.isfinite(dt_out) and 0 < dt_out <= t_end):
+            raise ParameterError(f"dt_out={dt_out} must be in (0, t_end={t_end}]")
+        n_out = max(1, int(round(t_end / dt_out)))
+    n_out = 200 if n_out is None else n_out
+    if isinstance(n_out, bool) or int(n_out) != n_out or not 1 <= n_out <= 10_000_000:
+        raise ParameterError(f"n_out={n_out} must be an integer in [1, 1e7]")
+    return np.linspace(0.0, t_end, int(n_out) + 1)

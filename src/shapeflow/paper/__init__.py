@@ -1,0 +1,1 @@
+"""Stage 8, the paper: its runs, panels, claims and report; worked examples."""

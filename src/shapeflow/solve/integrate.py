@@ -1,0 +1,186 @@
+"""Stiff time integration of the shape-space system: settings, output schedule, failures.
+
+:func:`integrate` advances the interior state y of :mod:`shapeflow.model.dynamics` with the
+compiled Rosenbrock stepper (:mod:`shapeflow.numerics.rodas`, RODAS5 by default) from one output time to the next,
+calling an optional ``progress(t)`` every ``chunk`` outputs. A failing solver raises
+:class:`SolverFailure`, which carries the trajectory computed so far.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from shapeflow.model.coefficients import CoefficientTable, Profiles
+from shapeflow.model.dynamics import node_velocities, rhs
+from shapeflow.model.grid import Grid
+from shapeflow.model.params import ParameterError, Params
+from shapeflow.numerics import rodas
+from shapeflow.numerics.stepping import (
+    FAILED,
+    INTERRUPTED,
+    SolverFailure,
+    SolverSettings,
+    StepperState,
+    StepRecord,
+    Trajectory,
+)
+
+FIELD_NAMES = ("h1-1", "h2", "h3", "Pi1", "Pi2", "Pi3")
+
+
+def _worst(values: np.ndarray, grid: Grid) -> str:
+    """Name, node and value of the largest-magnitude (or first non-finite) entry of a state-like vector."""
+    score = np.where(np.isfinite(values), np.abs(values), np.inf)
+    idx = int(np.argmax(score))
+    node = idx // 6 + 1
+    return f"{FIELD_NAMES[idx % 6]} at node {node} (u={grid.u[node]:.4g}): {values[idx]:.3g}"
+
+
+def _diagnosis(status: int, t: float, h: float, y: np.ndarray, f: np.ndarray, grid: Grid) -> str:
+    return (
+        f"solver failed at t={t:.6g} (last step h={h:.3g}): {rodas.STATUS_TEXT[status]}; "
+        f"worst rate {_worst(f, grid)}; worst field {_worst(y, grid)}"
+    )
+
+
+def _validity(y: np.ndarray, settings: SolverSettings, grid: Grid) -> str | None:
+    """A message if the strain |h - e1| exceeds ``settings.max_strain`` (outside the model's validity)."""
+    strain = y.reshape(-1, 6).copy()
+    strain[:, 3:] = 0.0  # only the strain fields h - e1 count
+    if np.all(np.abs(strain) <= settings.max_strain):
+        return None
+    return f"the state left the model's validity (strain |h - e1| > max_strain={settings.max_strain:g}): {_worst(strain.reshape(-1), grid)}"
+
+
+@functools.cache
+def _warm_up() -> None:
+    """Compile (or load from numba's cache) the stepper on a tiny problem, so that the timed
+    integration (``solver_wall_s``) excludes compilation."""
+    grid = Grid(8)
+    coef = Params(alpha=1.0).coefficients(grid.n + 1)
+    y = np.full(grid.n_unknowns, 1e-6)
+    f = rhs(y, coef, grid.dm, grid.dn)
+    stats = np.zeros(rodas.N_STATS, dtype=np.int64)
+    for table in (CoefficientTable(coef), Profiles({"alpha": "1 + t"}).table(Params(), grid, 1.0, n_knots=3)):
+        work = table.at(0.0)
+        rodas.advance(
+            y.copy(), f.copy(), 0.0, 1e-6, 1e-5, work, table.rows, table.knots, table.poly, grid.dm, grid.dn,
+            1e-6, 1e-9, math.inf, 1e-14, 100, stats, np.zeros(2), *StepRecord(4).buffers(), *_method(rodas.RODAS4),
+        )  # fmt: skip
+
+
+def _method(tableau: rodas.Tableau) -> tuple:
+    """The trailing arguments of :func:`shapeflow.numerics.rodas.advance` for a method."""
+    return tableau.gamma, tableau.a, tableau.C, tableau.c, tableau.d, tableau.order
+
+
+def _stats(state: StepperState, t: float, tableau: rodas.Tableau) -> dict[str, object]:
+    st = state.stats
+    return {
+        "solver_wall_s": state.wall_s,
+        "n_steps": int(st[rodas.S_STEPS]),
+        "n_rejected": int(st[rodas.S_REJECT]),
+        "n_rhs_evals": int(st[rodas.S_RHS]),
+        "n_jac_evals": int(st[rodas.S_JAC]),
+        "n_lu": int(st[rodas.S_LU]),
+        "n_solves": int(st[rodas.S_SOLVE]),
+        "last_step": state.h,
+        "t_reached": t,
+        "method": f"{tableau.name} (Rosenbrock {tableau.order}({tableau.order - 1}), analytic block-tridiagonal Jacobian)",
+    }
+
+
+def integrate(
+    params: Params,
+    grid: Grid,
+    y0: np.ndarray,
+    t_out: np.ndarray,
+    settings: SolverSettings = SolverSettings(),
+    progress: Callable[[float], None] | None = None,
+    table: CoefficientTable | None = None,
+    resume: tuple[np.ndarray, StepperState, StepRecord] | None = None,
+    checkpoint: Callable[[Trajectory], None] | None = None,
+    checkpoint_every: float | None = None,
+    should_stop: Callable[[], str | None] | None = None,
+) -> Trajectory:
+    """Integrate from y0 at t_out[0] and return the states at all of ``t_out``.
+
+    table: per-node, possibly time-dependent coefficients (default: uniform, from ``params``;
+    see :mod:`shapeflow.model.coefficients`). resume: frames done (i_out, 6 (N-1)), the stepper
+    state and the step record of an earlier partial run, continued exactly.
+    checkpoint(partial trajectory) is called at the first output at or after every multiple of
+    ``checkpoint_every`` [T]. should_stop() is polled after each output; a non-None reason
+    stops the run. Raises :class:`SolverFailure` (carrying the partial trajectory) when the
+    stepper fails, the state leaves the model's validity, or the run is stopped.
+    """
+    t_out = np.asarray(t_out, dtype=float)
+    if t_out.ndim != 1 or t_out.size < 2 or np.any(np.diff(t_out) <= 0):
+        raise ParameterError("output times must be a strictly increasing 1-D array of >= 2 values")
+    if checkpoint_every is not None and not (np.isfinite(checkpoint_every) and checkpoint_every > 0):
+        raise ParameterError(f"checkpoint_every={checkpoint_every} must be finite and > 0")
+    table = CoefficientTable(params.coefficients(grid.n + 1)) if table is None else table
+    Y = np.full((t_out.size, grid.n_unknowns), np.nan)
+    if resume is None:
+        y = np.array(y0, dtype=float, copy=True)
+        if y.shape != (grid.n_unknowns,):
+            raise ParameterError(f"initial state has shape {y.shape}; expected ({grid.n_unknowns},)")
+        Y[0] = y
+        state = StepperState(h=float(settings.h0))
+        state.stats[rodas.S_RHS] = 1
+        record = StepRecord()
+    else:
+        done, state, record = resume
+        Y[: state.i_out] = done
+        y = Y[state.i_out - 1].copy()
+    _warm_up()
+    tableau = rodas.METHODS[settings.method]
+    method = _method(tableau)
+    t = float(t_out[state.i_out - 1])
+    coef = table.at(t)  # working copy: the stepper rewrites its time-dependent rows
+    f = rhs(y, coef, grid.dm, grid.dn)
+    if resume is None:
+        v, Omega = node_velocities(y, coef, grid)
+        record.append(t, np.concatenate([v[0], Omega[0]]))
+    next_checkpoint = None if checkpoint_every is None else (np.floor(t / checkpoint_every) + 1) * checkpoint_every
+
+    def partial(status: str, message: str) -> Trajectory:
+        i = state.i_out
+        return Trajectory(t_out[:i].copy(), Y[:i].copy(), t_out, state, _stats(state, t, tableau), status, message, record)
+
+    while state.i_out < t_out.size:
+        start = time.perf_counter()
+        status = rodas.RECORD_FULL
+        while status == rodas.RECORD_FULL:
+            if record.full:
+                record.grow()
+            status, t, state.h = rodas.advance(
+                y, f, t, state.h, float(t_out[state.i_out]), coef, table.rows, table.knots, table.poly,
+                grid.dm, grid.dn, settings.rtol, settings.atol, settings.h_max, settings.h_min,
+                settings.max_steps, state.stats, state.ctrl, *record.buffers(), *method,
+            )  # fmt: skip
+        state.wall_s += time.perf_counter() - start
+        if status != rodas.OK:
+            raise SolverFailure(*_failure(partial, FAILED, _diagnosis(status, t, state.h, y, f, grid)))
+        invalid = _validity(y, settings, grid)
+        if invalid is not None:
+            raise SolverFailure(*_failure(partial, FAILED, f"solver stopped at t={t:.6g}: {invalid}"))
+        Y[state.i_out] = y
+        state.i_out += 1
+        if progress is not None and (state.i_out % settings.chunk == 0 or state.i_out == t_out.size):
+            progress(t)
+        reason = should_stop() if should_stop is not None else None
+        if reason is not None and state.i_out < t_out.size:
+            raise SolverFailure(*_failure(partial, INTERRUPTED, f"run interrupted at t={t:.6g} ({reason})"))
+        if next_checkpoint is not None and t >= next_checkpoint * (1 - 1e-12) and state.i_out < t_out.size:
+            checkpoint(partial(INTERRUPTED, f"checkpoint at t={t:.6g}; resume to continue"))
+            next_checkpoint = (np.floor(t / checkpoint_every * (1 + 1e-12)) + 1) * checkpoint_every
+    return Trajectory(t_out.copy(), Y, t_out, state, _stats(state, t, tableau), record=record)
+
+
+def _failure(partial: Callable[[str, str], Trajectory], status: str, message: str) -> tuple[str, Trajectory]:
+    return message, partial(status, message)

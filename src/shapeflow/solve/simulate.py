@@ -1,0 +1,144 @@
+"""One call from parameters to a trajectory Dataset: ``simulate(params, t_end)``."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+
+import numpy as np
+import xarray as xr
+
+from shapeflow.io.runfile import (
+    config_of,
+    grid_of,
+    params_of,
+    profiles_of,
+    record_of,
+    settings_of,
+    to_dataset,
+)
+from shapeflow.model import initial
+from shapeflow.model.coefficients import Profiles, Spec
+from shapeflow.model.grid import Grid
+from shapeflow.model.initial import pack
+from shapeflow.model.params import ParameterError, Params
+from shapeflow.numerics.stepping import (
+    INTERRUPTED,
+    SolverFailure,
+    SolverSettings,
+    StepperState,
+    Trajectory,
+    output_times,
+)
+from shapeflow.solve.integrate import integrate
+
+
+def initial_state(
+    grid: Grid, ic: str | np.ndarray | tuple | None = None, seed: int = 0, eps0: float = initial.EPS0
+) -> np.ndarray:
+    """Initial interior state: ``"paper"`` (default), ``"random"`` (seeded), a pair ``(h, Pi)``
+    of node arrays (N+1, 3) or callables u -> (N+1, 3), or an interior state array."""
+    if ic is None or (isinstance(ic, str) and ic == "paper"):
+        return initial.paper(grid, eps0)
+    if isinstance(ic, str) and ic == "random":
+        return initial.random(grid, seed=seed, amplitude=eps0)
+    if isinstance(ic, str):
+        raise ParameterError(f"initial condition {ic!r}; allowed: 'paper', 'random', (h, Pi), or a state array")
+    if isinstance(ic, tuple):
+        return initial.from_fields(*ic, grid)
+    return np.asarray(ic, dtype=float)
+
+
+#: Largest in-memory trajectory accepted [bytes] (frames x unknowns x the five stored fields).
+MAX_TRAJECTORY_BYTES = 8e9
+
+
+def check_output_size(n_frames: int, grid: Grid) -> None:
+    """Refuse an output schedule whose trajectory would not fit in memory."""
+    size = 8.0 * n_frames * (grid.n_unknowns + 13 * (grid.n + 1))
+    if size > MAX_TRAJECTORY_BYTES:
+        raise ParameterError(
+            f"n_out={n_frames - 1} at n={grid.n} would need {size / 1e9:.1f} GB; "
+            f"allowed: at most {MAX_TRAJECTORY_BYTES / 1e9:.0f} GB (fewer outputs or a coarser grid)"
+        )
+
+
+def simulate(
+    params: Params,
+    t_end: float,
+    n_out: int | None = None,
+    grid: Grid | None = None,
+    settings: SolverSettings | None = None,
+    y0: str | np.ndarray | tuple | None = None,
+    dt_out: float | None = None,
+    seed: int = 0,
+    progress: Callable[[float], None] | None = None,
+    checkpoint: Callable[[xr.Dataset], None] | None = None,
+    checkpoint_every: float | None = None,
+    should_stop: Callable[[], str | None] | None = None,
+    profiles: Profiles | Mapping[str, Spec] | None = None,
+) -> xr.Dataset:
+    """Integrate the shape-space system from t = 0 to ``t_end`` and return the trajectory.
+
+    params: physical parameters; grid: default ``Grid(100)``; settings: solver settings;
+    y0: initial condition ("paper", "random" with ``seed``, a pair (h, Pi) of node arrays or
+    callables of u, or an interior state array from :mod:`shapeflow.model.initial`); outputs at ``n_out`` intervals or spacing ``dt_out``.
+    checkpoint(partial Dataset) is called every ``checkpoint_every`` [T] of simulated time;
+    should_stop() -> reason or None is polled after each output. profiles: coefficients that
+    vary along the rod or in time, {field: number | (N+1,) array | f(u, t) | expression}
+    (see :mod:`shapeflow.model.coefficients`); they override the same fields of ``params``.
+    Returns an xarray Dataset (see :mod:`shapeflow.io.runfile`). When the run stops early raises
+    :class:`SolverFailure` whose ``.dataset`` holds the partial trajectory.
+    """
+    grid = Grid() if grid is None else grid
+    settings = SolverSettings() if settings is None else settings
+    t_out = output_times(t_end, n_out, dt_out)
+    check_output_size(t_out.size, grid)
+    y = initial_state(grid, y0, seed)
+    profiles = profiles if isinstance(profiles, Profiles) else Profiles(dict(profiles or {}))
+    return _run(params, grid, settings, profiles, t_out, y, None, progress, checkpoint, checkpoint_every, should_stop)
+
+
+def resume(
+    ds: xr.Dataset,
+    progress: Callable[[float], None] | None = None,
+    checkpoint: Callable[[xr.Dataset], None] | None = None,
+    checkpoint_every: float | None = None,
+    should_stop: Callable[[], str | None] | None = None,
+) -> xr.Dataset:
+    """Continue an interrupted run (a Dataset with status "interrupted") to its t_end, exactly
+    as if it had not stopped: same parameters, schedule and stepper state."""
+    config = config_of(ds)
+    if config["status"] != INTERRUPTED:
+        raise ParameterError(f"cannot resume a run whose status is {config['status']!r}; only 'interrupted' runs resume")
+    params, grid, settings, profiles = params_of(ds), grid_of(ds), settings_of(ds), profiles_of(ds)
+    t_out = output_times(config["schedule"]["t_end"], config["schedule"]["n_out"])
+    stepper = StepperState.from_dict(config["stepper"])
+    h, Pi = ds["h"].values, ds["Pi"].values
+    done = np.array([pack(h[k], Pi[k], grid) for k in range(ds.sizes["t"])])
+    done[-1] = ds["state"].values  # exact, not rebuilt from h = e1 + w
+    if done.shape[0] != stepper.i_out or not np.array_equal(ds["t"].values, t_out[: stepper.i_out]):
+        raise ParameterError("the run file's frames do not match its stored schedule; it cannot be resumed")
+    resume_from = (done, stepper, record_of(ds))
+    return _run(params, grid, settings, profiles, t_out, None, resume_from, progress, checkpoint, checkpoint_every, should_stop)
+
+
+def _run(params, grid, settings, profiles, t_out, y, resume_from, progress, checkpoint, checkpoint_every, should_stop) -> xr.Dataset:
+    def dataset(traj: Trajectory) -> xr.Dataset:
+        return to_dataset(traj, params, grid, settings, profiles)
+
+    def save_partial(partial: Trajectory) -> None:
+        checkpoint(dataset(partial))
+
+    try:
+        traj: Trajectory = integrate(
+            params, grid, y, t_out, settings, progress,
+            table=profiles.table(params, grid, float(t_out[-1])),
+            resume=resume_from,
+            checkpoint=save_partial if checkpoint is not None else None,
+            checkpoint_every=checkpoint_every,
+            should_stop=should_stop,
+        )  # fmt: skip
+    except SolverFailure as failure:
+        failure.dataset = dataset(failure.trajectory)
+        raise
+    return dataset(traj)

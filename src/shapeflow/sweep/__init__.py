@@ -1,0 +1,1 @@
+"""Stage 6, parameter sweeps: grids of points, executors (local pool, Dask), the resumable store."""

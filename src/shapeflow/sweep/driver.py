@@ -1,0 +1,717 @@
+"""Parameter sweeps: grid specs, one pure function per point, a loss-free store, executors.
+
+``run_point(params, settings) -> record`` simulates one point and classifies its attractor
+(:mod:`shapeflow.analysis.attractors`); any executor maps it: :class:`LocalExecutor` (a pool of worker
+processes, one per core) or :class:`DaskExecutor` (an existing Dask distributed cluster).
+:func:`run_sweep` commits every finished point at once, retries a failed point once, and on a
+rerun computes only what the store lacks.
+
+Store layout (a directory, conventionally ``*.zarr``):
+
+- ``sweep.json``: the manifest (schema, the sweep settings and their key); one store holds the
+  points of one settings only;
+- ``points/<key>.json``: one record per finished point, written atomically (temporary file,
+  fsync, ``os.replace``); ``key`` hashes the point's parameters and the settings;
+- ``zarr.json`` and one folder per variable: the zarr view of all points (dimension ``point``),
+  rebuilt from the point files by :meth:`SweepStore.write_view` (``xarray.open_zarr(path)``).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import hashlib
+import itertools
+import json
+import math
+import multiprocessing
+import os
+import socket
+import tempfile
+import threading
+import time
+import warnings
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import xarray as xr
+
+from shapeflow.analysis.attractors import (
+    Attractor,
+    ClassifierSettings,
+    classify,
+    largest_lyapunov,
+    paper_classification,
+)
+from shapeflow.analysis.observables import window
+from shapeflow.analysis.reconstruct import reconstruct_dataset, rigid_motion
+from shapeflow.io.runfile import FileFormatError
+from shapeflow.model.grid import Grid
+from shapeflow.model.params import ACTIVITIES, ParameterError, Params
+from shapeflow.numerics.stepping import SolverFailure, SolverSettings
+from shapeflow.solve.simulate import simulate
+
+SCHEMA_VERSION = 1
+MANIFEST = "sweep.json"
+POINTS = "points"
+#: Attempts per point: a failed point is recorded, then retried once.
+MAX_ATTEMPTS = 2
+#: Restarts of a broken local pool (a worker process died) without a point finishing in between.
+MAX_POOL_RESTARTS = 3
+#: Seconds between checks of the executor while waiting (keeps Ctrl-C responsive).
+POLL_S = 0.5
+
+
+# ----------------------------------------------------------------------------
+# Grid specs
+# ----------------------------------------------------------------------------
+
+
+def parse_values(spec: str, name: str = "value") -> np.ndarray:
+    """``"a:b:k"`` -> k evenly spaced values from a to b inclusive; ``"x"`` -> [x]."""
+    parts = str(spec).split(":")
+    try:
+        numbers = [float(p) for p in parts]
+    except ValueError:
+        raise ParameterError(f"--{name} {spec!r}: expected a number or a:b:k (k values from a to b)") from None
+    if not all(math.isfinite(x) for x in numbers):
+        raise ParameterError(f"--{name} {spec!r}: values must be finite")
+    if len(numbers) == 1:
+        return np.array(numbers)
+    if len(numbers) != 3 or numbers[2] != int(numbers[2]) or numbers[2] < 1:
+        raise ParameterError(f"--{name} {spec!r}: expected a:b:k with an integer count k >= 1")
+    a, b, k = numbers[0], numbers[1], int(numbers[2])
+    if k == 1 and a != b:
+        raise ParameterError(f"--{name} {spec!r}: one value from a to b needs a = b")
+    return np.linspace(a, b, k)
+
+
+def grid_points(axes: Mapping[str, Sequence[float]], base: Params | None = None) -> list[dict[str, float]]:
+    """Full parameter dicts of the Cartesian product of ``axes`` (activity -> values) over ``base``
+    (default: :class:`Params` defaults)."""
+    unknown = set(axes) - set(ACTIVITIES)
+    if unknown:
+        raise ParameterError(f"sweep axes {sorted(unknown)}; allowed: {', '.join(ACTIVITIES)}")
+    base = Params() if base is None else base
+    names = list(axes)
+    combos = itertools.product(*axes.values())
+    return [base.replace(**dict(zip(names, map(float, combo), strict=True))).as_dict() for combo in combos]
+
+
+# ----------------------------------------------------------------------------
+# Settings and the point function
+# ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SweepSettings:
+    """Everything but the parameters that decides a point's record (one per store).
+
+    t_end [T]: run length; n: grid intervals; n_out: output intervals; solver: time stepping;
+    classifier: attractor thresholds; kymograph_t, kymograph_u: size of the stored kappa(t, u)
+    sample over the classifier's window; lyapunov_t [T]: run length of the Lyapunov exponent
+    continued from t_end (0: not computed).
+    """
+
+    t_end: float = 0.5
+    n: int = 100
+    n_out: int = 2000
+    solver: SolverSettings = field(default_factory=SolverSettings)
+    classifier: ClassifierSettings = field(default_factory=ClassifierSettings)
+    kymograph_t: int = 64
+    kymograph_u: int = 21
+    lyapunov_t: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.t_end) and self.t_end > 0):
+            raise ParameterError(f"t_end={self.t_end} must be finite and > 0")
+        if not (math.isfinite(self.lyapunov_t) and self.lyapunov_t >= 0):
+            raise ParameterError(f"lyapunov_t={self.lyapunov_t} must be finite and >= 0")
+        for name in ("n_out", "kymograph_t", "kymograph_u"):
+            if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 2:
+                raise ParameterError(f"{name}={getattr(self, name)} must be an integer >= 2")
+        Grid(self.n)  # validates n
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> SweepSettings:
+        nested = {"solver": SolverSettings, "classifier": ClassifierSettings}
+        kw = {f.name: d[f.name] for f in fields(cls) if f.name in d}
+        kw.update({k: t(**d[k]) for k, t in nested.items() if k in d})
+        return cls(**kw)
+
+    def key(self) -> str:
+        return _digest(self.as_dict())
+
+
+def _digest(obj: object) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()[:24]
+
+
+def point_key(params: Mapping[str, float], settings: SweepSettings) -> str:
+    """The store key of a point: a hash of its full parameters and the settings."""
+    return _digest({"params": Params(**params).as_dict(), "settings": settings.as_dict()})
+
+
+def _kymograph(ds: xr.Dataset, settings: SweepSettings) -> dict[str, list]:
+    """kappa (kymograph_t, kymograph_u) [1/L] sampled over the classifier's window."""
+    sel = ds.isel(t=window(ds, settings.classifier.window))
+    frames = np.unique(np.linspace(0, sel.sizes["t"] - 1, settings.kymograph_t).round().astype(int))
+    u = np.linspace(0.0, float(ds["u"].values[-1]), settings.kymograph_u)
+    kappa = np.array([np.interp(u, ds["u"].values, k) for k in sel["kappa"].values[frames]])
+    return {"t": sel["t"].values[frames].tolist(), "u": u.tolist(), "kappa": kappa.tolist()}
+
+
+def _rigid_motion(ds: xr.Dataset, attractor: Attractor, settings: SweepSettings) -> dict[str, float]:
+    """Centre-of-mass speed [L/T] and rotation rate [1/T] of the best rigid fit over the window,
+    trimmed to whole periods for a limit cycle (reconstruction of the window only)."""
+
+    frames = window(ds, settings.classifier.window)
+    if attractor.period is not None:
+        t = ds["t"].values
+        span = attractor.period.period * attractor.period.n_periods
+        frames = slice(int(np.searchsorted(t, t[-1] - span - 1e-12 * t[-1])), None)
+    motion = rigid_motion(reconstruct_dataset(ds.isel(t=frames)), slice(None))
+    return {
+        "speed": float(np.linalg.norm(motion.velocity)),
+        "rotation_rate": float(np.linalg.norm(motion.angular_velocity)),
+    }
+
+
+def _solver_stats(ds: xr.Dataset | None) -> dict[str, Any] | None:
+    """The solver's counters (deterministic; its wall time goes to the record's ``run``)."""
+    if ds is None:
+        return None
+    stats = json.loads(ds.attrs["config_json"])["stats"]
+    return {k: stats[k] for k in SOLVER_STATS}
+
+
+def run_point(params: Mapping[str, float], settings: SweepSettings, attempt: int = 1) -> dict[str, Any]:
+    """Simulate and classify one point; a JSON-able record. Pure: the same inputs give the same
+    record (``run`` holds the only machine-dependent entries: wall and CPU time, host, process,
+    warnings).
+    A solver failure gives ``status = "failed"`` with the solver's diagnosis in ``message``."""
+    start, cpu = time.perf_counter(), time.process_time()
+    p = Params(**params)
+    record: dict[str, Any] = {
+        "key": point_key(p.as_dict(), settings),
+        "settings_key": settings.key(),
+        "params": p.as_dict(),
+        "attempts": attempt,
+        "history": [],
+    }
+    ds = None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            ds = simulate(p, settings.t_end, n_out=settings.n_out, grid=Grid(settings.n), settings=settings.solver)
+            lyapunov = largest_lyapunov(ds, settings.lyapunov_t) if settings.lyapunov_t > 0 else None
+            attractor = classify(ds, settings=settings.classifier, lyapunov=lyapunov)
+            record.update(status="ok", message="ok", **_outcome(ds, attractor, settings))
+        except SolverFailure as failure:
+            ds = getattr(failure, "dataset", ds)
+            record.update(status="failed", message=str(failure), classification=None)
+    record["solver"] = _solver_stats(ds)
+    record["run"] = {
+        "wall_s": time.perf_counter() - start,
+        "cpu_s": time.process_time() - cpu,
+        "solver_wall_s": None if ds is None else json.loads(ds.attrs["config_json"])["stats"]["solver_wall_s"],
+        "host": socket.gethostname(),
+        "pid": os.getpid(),
+        "warnings": sorted({str(w.message) for w in caught}),
+    }
+    return record
+
+
+def _outcome(ds: xr.Dataset, attractor: Attractor, settings: SweepSettings) -> dict[str, Any]:
+    period = attractor.period
+    return {
+        "classification": attractor.classification,
+        "reason": attractor.reason,
+        "classification_paper": paper_classification(ds, settings.classifier),
+        "period": None if period is None else period.period,
+        "frame_period": None if period is None else period.frame_period,
+        "phase_shift": None if period is None else period.phase_shift,
+        "amplitude": attractor.amplitude,
+        "kappa_bar": attractor.kappa_bar,
+        "growth_rate": attractor.growth_rate,
+        "drift": attractor.drift,
+        "lyapunov": None if attractor.lyapunov is None else attractor.lyapunov.as_dict(),
+        **_rigid_motion(ds, attractor, settings),
+        "kymograph": _kymograph(ds, settings),
+    }
+
+
+def failed_record(params: Mapping[str, float], settings: SweepSettings, attempt: int, message: str) -> dict[str, Any]:
+    """The record of a point whose task itself failed (a worker error, not a solver failure)."""
+    p = Params(**params).as_dict()
+    return {
+        "key": point_key(p, settings), "settings_key": settings.key(), "params": p, "attempts": attempt,
+        "history": [], "status": "failed", "message": message, "classification": None, "solver": None,
+        "run": {"wall_s": 0.0, "cpu_s": 0.0, "solver_wall_s": None, "host": socket.gethostname(), "pid": os.getpid(),
+                "warnings": []},
+    }  # fmt: skip
+
+
+# ----------------------------------------------------------------------------
+# The store
+# ----------------------------------------------------------------------------
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+class SweepStore:
+    """A sweep's directory (see the module docstring). ``SweepStore(path, settings)`` creates it,
+    or opens it if it holds the same settings (else raises ParameterError);
+    ``SweepStore.open(path)`` opens an existing one with its own settings."""
+
+    def __init__(self, path: str | os.PathLike, settings: SweepSettings):
+        self.path = Path(path)
+        self.settings = settings
+        manifest = self.path / MANIFEST
+        if manifest.exists():
+            stored = _read_manifest(self.path)
+            if stored != settings:
+                a, b = stored.as_dict(), settings.as_dict()
+                diff = ", ".join(f"{k}: stored {a[k]} vs given {b[k]}" for k in a if a[k] != b[k])
+                raise ParameterError(f"{self.path} holds a sweep with other settings ({diff}); use another --store")
+        else:
+            if self.path.exists() and any(self.path.iterdir()):
+                raise ParameterError(f"{self.path} exists and is not a sweep store; use another --store")
+            self.path.mkdir(parents=True, exist_ok=True)
+            body = {"schema_version": SCHEMA_VERSION, "settings": settings.as_dict(), "settings_key": settings.key()}
+            _write_atomic(manifest, json.dumps(body, indent=2))
+        (self.path / POINTS).mkdir(exist_ok=True)
+
+    @classmethod
+    def open(cls, path: str | os.PathLike) -> SweepStore:
+        return cls(path, _read_manifest(Path(path)))
+
+    def point_path(self, key: str) -> Path:
+        return self.path / POINTS / f"{key}.json"
+
+    def commit(self, record: Mapping[str, Any]) -> Path:
+        """Write one point's record atomically (refusing a record of other settings)."""
+        if record["settings_key"] != self.settings.key():
+            raise ParameterError(f"record {record['key']} was computed with other settings; not stored in {self.path}")
+        path = self.point_path(record["key"])
+        _write_atomic(path, json.dumps(record))
+        return path
+
+    def records(self) -> dict[str, dict[str, Any]]:
+        """Every stored record by key (unreadable files are reported and left out: recomputed)."""
+        out = {}
+        for path in sorted((self.path / POINTS).glob("[!.]*.json")):
+            try:
+                record = json.loads(path.read_text())
+            except (OSError, ValueError) as exc:
+                warnings.warn(f"{path}: unreadable point file ({exc}); the point will be recomputed", stacklevel=2)
+                continue
+            if record.get("settings_key") != self.settings.key() or record.get("key") != path.stem:
+                warnings.warn(f"{path}: a point of other settings or another key; left out", stacklevel=2)
+                continue
+            out[path.stem] = record
+        return out
+
+    def view(self) -> xr.Dataset:
+        """All stored points as one Dataset (dimension ``point``, sorted by the activities)."""
+        return sweep_dataset(list(self.records().values()), self.settings)
+
+    def write_view(self) -> xr.Dataset:
+        """Rebuild the zarr view in the store from the point files; returns it."""
+        import zarr
+
+        ds = self.view()
+        with warnings.catch_warnings():
+            # zarr: the manifest and points/ are not zarr nodes; strings and consolidated metadata
+            # are not in the v3 spec yet. Consolidated metadata keeps readers from listing the folder.
+            warnings.simplefilter("ignore", category=UserWarning)
+            group = zarr.open_group(self.path, mode="a")
+            for name in list(group.array_keys()):
+                del group[name]
+            ds.to_zarr(self.path, mode="a", consolidated=True)
+        return ds
+
+
+def _read_manifest(path: Path) -> SweepSettings:
+    try:
+        body = json.loads((path / MANIFEST).read_text())
+        return SweepSettings.from_dict(body["settings"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise FileFormatError(f"{path}: not a sweep store ({type(exc).__name__}: {exc})") from None
+
+
+SCALARS = (
+    "period",
+    "frame_period",
+    "phase_shift",
+    "amplitude",
+    "kappa_bar",
+    "growth_rate",
+    "drift",
+    "speed",
+    "rotation_rate",
+)
+SOLVER_STATS = ("n_steps", "n_rejected", "n_rhs_evals", "n_jac_evals", "t_reached")
+RUN_STATS = ("wall_s", "cpu_s", "solver_wall_s")
+
+
+def _number(value: object) -> float:
+    return math.nan if value is None else float(value)
+
+
+def sweep_dataset(records: Sequence[Mapping[str, Any]], settings: SweepSettings) -> xr.Dataset:
+    """The records as a Dataset over ``point``: the activities as coordinates, ``classification``
+    ("failed" for failed points), ``status``, ``message``, the scalars, the Lyapunov exponent and
+    its interval, solver statistics and the kymographs (point, kt, ku); NaN where not defined."""
+    records = sorted(records, key=lambda r: tuple(r["params"][a] for a in ACTIVITIES))
+    n = len(records)
+    kt, ku = settings.kymograph_t, settings.kymograph_u
+    kymo = np.full((n, kt, ku), np.nan)
+    for i, r in enumerate(records):
+        if r.get("kymograph"):
+            k = np.array(r["kymograph"]["kappa"])
+            kymo[i, : k.shape[0]] = k
+    lyap = [r.get("lyapunov") or {"exponent": None, "ci": (None, None)} for r in records]
+
+    def text(name: str, missing: str = "") -> tuple[str, np.ndarray]:
+        return ("point", np.array([r.get(name) or missing for r in records], dtype=object))
+
+    data = {
+        "classification": text("classification", "failed"),
+        "reason": text("reason"),
+        "classification_paper": text("classification_paper", "failed"),
+        "status": text("status"),
+        "message": text("message"),
+        "attempts": ("point", np.array([r["attempts"] for r in records], dtype=np.int64)),
+        **{name: ("point", np.array([_number(r.get(name)) for r in records])) for name in SCALARS},
+        "lyapunov": ("point", np.array([_number(d["exponent"]) for d in lyap])),
+        "lyapunov_lo": ("point", np.array([_number(d["ci"][0]) for d in lyap])),
+        "lyapunov_hi": ("point", np.array([_number(d["ci"][1]) for d in lyap])),
+        **{
+            name: ("point", np.array([_number((r.get("solver") or {}).get(name)) for r in records]))
+            for name in SOLVER_STATS
+        },
+        **{name: ("point", np.array([_number(r["run"].get(name)) for r in records])) for name in RUN_STATS},
+        "kymograph": (("point", "kt", "ku"), kymo, {"long_name": "kappa over the classifier's window", "units": "1/L"}),
+    }
+    coords = {a: ("point", np.array([r["params"][a] for r in records], dtype=float)) for a in ACTIVITIES}
+    coords["key"] = ("point", np.array([r["key"] for r in records], dtype=object))
+    sample = next((r["kymograph"] for r in records if r.get("kymograph")), None)
+    if sample is not None:
+        coords["kt"] = ("kt", np.pad(np.array(sample["t"]), (0, kt - len(sample["t"])), constant_values=np.nan))
+        coords["ku"] = ("ku", np.array(sample["u"]))
+    return xr.Dataset(
+        data, coords=coords, attrs={"settings_json": json.dumps(settings.as_dict()), "settings_key": settings.key()}
+    )
+
+
+# ----------------------------------------------------------------------------
+# Executors
+# ----------------------------------------------------------------------------
+
+
+class Executor(Protocol):
+    """What :func:`run_sweep` needs of an executor."""
+
+    def submit(self, params: Mapping[str, float], settings: SweepSettings, attempt: int) -> Any: ...
+
+    def wait(self, futures: Iterable[Any], timeout: float) -> set[Any]: ...
+
+    def lost(self, error: BaseException) -> bool: ...
+
+    def restart(self) -> None: ...
+
+
+class InlineExecutor:
+    """Runs the points one at a time in this process, each when the driver waits for it, so that
+    each is committed before the next starts (debugging, profiling, tests)."""
+
+    def __init__(self) -> None:
+        self._pending: dict[concurrent.futures.Future, tuple] = {}
+
+    def submit(self, params: Mapping[str, float], settings: SweepSettings, attempt: int) -> concurrent.futures.Future:
+        future: concurrent.futures.Future = concurrent.futures.Future()
+        self._pending[future] = (params, settings, attempt)
+        return future
+
+    def wait(self, futures: Iterable[Any], timeout: float) -> set[Any]:
+        futures = list(futures)
+        future = next((f for f in futures if f in self._pending), None)
+        if future is not None:
+            try:
+                future.set_result(run_point(*self._pending.pop(future)))
+            except Exception as error:  # delivered through the future, as a pool would
+                future.set_exception(error)
+        return {f for f in futures if f.done()}
+
+    def lost(self, error: BaseException) -> bool:
+        return False
+
+    def restart(self) -> None:
+        pass
+
+    def close(self) -> None:
+        self._pending.clear()
+
+    def __enter__(self) -> InlineExecutor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _worker_init(parent: int) -> None:
+    """In a pool worker: exit when the driver is gone (e.g. killed with -9), and leave Ctrl-C to it."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+#: Threads of the numerical libraries in a pool worker (one worker per core, one thread each),
+#: unless set by the user.
+WORKER_THREADS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+
+
+def cores() -> int:
+    """CPU cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+class LocalExecutor:
+    """A local pool of ``workers`` processes (default: one per core), started by spawning; the
+    workers' numerical libraries run single-threaded (:data:`WORKER_THREADS`)."""
+
+    def __init__(self, workers: int | None = None):
+        self.workers = cores() if workers is None else int(workers)
+        if self.workers < 1:
+            raise ParameterError(f"workers={workers} must be >= 1")
+        self._env = [name for name in WORKER_THREADS if name not in os.environ]
+        os.environ.update(dict.fromkeys(self._env, "1"))  # inherited by the workers when they spawn
+        self._start()
+
+    def _start(self) -> None:
+        self.pool = concurrent.futures.ProcessPoolExecutor(
+            self.workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_worker_init,
+            initargs=(os.getpid(),),
+        )
+
+    def _stop(self) -> None:
+        # the pool's processes (public as ProcessPoolExecutor.terminate_workers in Python >= 3.14)
+        processes = list(getattr(self.pool, "_processes", {}).values())
+        self.pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.terminate()
+        for process in processes:
+            process.join(timeout=5.0)
+
+    def submit(self, params: Mapping[str, float], settings: SweepSettings, attempt: int) -> concurrent.futures.Future:
+        return self.pool.submit(run_point, dict(params), settings, attempt)
+
+    def wait(self, futures: Iterable[Any], timeout: float) -> set[Any]:
+        return concurrent.futures.wait(list(futures), timeout, return_when=concurrent.futures.FIRST_COMPLETED).done
+
+    def lost(self, error: BaseException) -> bool:
+        return isinstance(error, BrokenProcessPool)
+
+    def restart(self) -> None:
+        self._stop()
+        self._start()
+
+    def close(self) -> None:
+        self._stop()
+        for name in self._env:
+            os.environ.pop(name, None)
+        self._env = []
+
+    def __enter__(self) -> LocalExecutor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class DaskExecutor:
+    """An existing Dask distributed cluster at ``address`` (e.g. ``tcp://HOST:PORT``); its workers
+    need shapeflow importable. Tasks lost with a worker are rerun by the scheduler."""
+
+    def __init__(self, address: str, timeout: float = 30.0):
+        from distributed import Client
+
+        try:
+            self.client = Client(address, timeout=timeout, set_as_default=False)
+        except (OSError, ValueError) as exc:
+            raise ParameterError(f"--scheduler {address}: cannot connect ({exc})") from None
+
+    def submit(self, params: Mapping[str, float], settings: SweepSettings, attempt: int) -> Any:
+        key = f"shapeflow-point-{point_key(params, settings)}-{attempt}"
+        return self.client.submit(run_point, dict(params), settings, attempt, key=key, pure=False)
+
+    def wait(self, futures: Iterable[Any], timeout: float) -> set[Any]:
+        from distributed import wait
+
+        futures = list(futures)
+        try:
+            with self.client.as_current():
+                return set(wait(futures, timeout=timeout, return_when="FIRST_COMPLETED").done)
+        except TimeoutError:
+            return {f for f in futures if f.done()}
+
+    def lost(self, error: BaseException) -> bool:
+        return False  # the scheduler reruns lost tasks itself; what still fails is a failure
+
+    def restart(self) -> None:
+        pass
+
+    def close(self) -> None:
+        self.client.close(timeout=10)
+
+    def __enter__(self) -> DaskExecutor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# ----------------------------------------------------------------------------
+# The driver
+# ----------------------------------------------------------------------------
+
+
+@dataclass
+class SweepReport:
+    """Counts of a sweep run: points asked for, found in the store, computed now (committed),
+    failed (recorded failed after their last attempt), retried; wall time [s]."""
+
+    total: int
+    skipped: int
+    computed: int = 0
+    failed: int = 0
+    retried: int = 0
+    wall_s: float = 0.0
+
+    @property
+    def remaining(self) -> int:
+        return self.total - self.skipped - self.computed
+
+    def as_dict(self) -> dict[str, Any]:
+        return {**asdict(self), "remaining": self.remaining}
+
+
+@dataclass
+class Task:
+    """One point to compute: its attempt number, the last attempt allowed in this run, the
+    record of its previous (failed) attempt, and the pool generation it was submitted to."""
+
+    params: dict[str, float]
+    attempt: int
+    last: int
+    previous: dict[str, Any] | None = None
+    generation: int = 0
+
+    def retry(self, record: dict[str, Any]) -> Task:
+        return Task(self.params, self.attempt + 1, self.last, record, self.generation)
+
+
+def todo(store: SweepStore, points: Sequence[Mapping[str, float]], retry_failed: bool = False) -> list[Task]:
+    """The points the store lacks: missing ones (up to :data:`MAX_ATTEMPTS` attempts), failed ones
+    with attempts left, and with ``retry_failed`` every failed one (:data:`MAX_ATTEMPTS` more)."""
+    stored = store.records()
+    out: dict[str, Task] = {}
+    for params in points:
+        key = point_key(params, store.settings)
+        previous = stored.get(key)
+        if key in out or (previous is not None and previous["status"] != "failed"):
+            continue
+        done = 0 if previous is None else previous["attempts"]
+        last = done + MAX_ATTEMPTS if retry_failed else MAX_ATTEMPTS
+        if done < last:
+            out[key] = Task(dict(params), done + 1, last, previous)
+    return list(out.values())
+
+
+def _with_history(record: dict[str, Any], previous: Mapping[str, Any] | None) -> dict[str, Any]:
+    if previous is not None and previous["status"] == "failed":
+        record["history"] = [*previous.get("history", []), f"attempt {previous['attempts']}: {previous['message']}"]
+    return record
+
+
+def run_sweep(
+    store: SweepStore,
+    points: Sequence[Mapping[str, float]],
+    executor: Executor,
+    progress: Callable[[SweepReport], None] | None = None,
+    retry_failed: bool = False,
+) -> SweepReport:
+    """Compute every point of ``points`` the store lacks (:func:`todo`) on ``executor``, committing
+    each record as it arrives. A failed point is committed (recorded) and resubmitted until its
+    last attempt; a broken local pool is restarted (at most :data:`MAX_POOL_RESTARTS` times in a
+    row) and what was in flight resubmitted. ``progress(report)`` at the start and after each point."""
+    start = time.perf_counter()
+    unique = {point_key(p, store.settings): p for p in points}
+    work = todo(store, list(unique.values()), retry_failed)
+    report = SweepReport(total=len(unique), skipped=len(unique) - len(work))
+    if progress is not None:
+        progress(report)
+    in_flight: dict[Any, Task] = {}
+    generation, restarts = 0, 0
+
+    def submit(task: Task) -> None:
+        task.generation = generation
+        in_flight[executor.submit(task.params, store.settings, task.attempt)] = task
+
+    for task in work:
+        submit(task)
+    while in_flight:
+        for future in executor.wait(in_flight, POLL_S):
+            task = in_flight.pop(future)
+            try:
+                record = future.result()
+            except Exception as error:  # any task error is recorded, never dropped
+                if executor.lost(error) and restarts < MAX_POOL_RESTARTS:
+                    if task.generation == generation:
+                        executor.restart()
+                        generation, restarts = generation + 1, restarts + 1
+                    submit(task)
+                    continue
+                record = failed_record(
+                    task.params, store.settings, task.attempt, f"worker error: {type(error).__name__}: {error}"
+                )
+            restarts = 0
+            store.commit(_with_history(record, task.previous))
+            if record["status"] == "failed" and task.attempt < task.last:
+                report.retried += 1
+                submit(task.retry(record))
+                continue
+            report.computed += 1
+            report.failed += record["status"] == "failed"
+            report.wall_s = time.perf_counter() - start
+            if progress is not None:
+                progress(report)
+    report.wall_s = time.perf_counter() - start
+    return report

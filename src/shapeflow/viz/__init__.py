@@ -1,0 +1,1 @@
+"""Stage 7, figures, movies and the HTML viewer."""
