@@ -32,7 +32,7 @@ BREAKING = {"alpha": 1e4}
 SLOW = sw.SweepSettings(t_end=0.1, n=24, n_out=400)
 SLOW_ARGS = ["--t-end", "0.1", "--n", "24", "--n-out", "400"]
 #: A driver process running the two commands (as ``python -m shapeflow`` will once cli.py registers them).
-DRIVER = "import sys, typer; from shapeflow import cli_sweep; app = typer.Typer(); cli_sweep.register(app); app()"
+DRIVER = "import sys, typer; from shapeflow.cli import sweep as cli_sweep; app = typer.Typer(); cli_sweep.register(app); app()"
 
 
 def _wait_for(condition, timeout: float, what: str) -> None:

@@ -1,4 +1,4 @@
-"""The ``shapeflow`` command line (also ``python -m shapeflow``); exit codes in :mod:`.cli_common`."""
+"""The ``shapeflow`` command line (also ``python -m shapeflow``); exit codes in :mod:`shapeflow.cli.common`."""
 
 from __future__ import annotations
 
