@@ -175,7 +175,7 @@ def test_pca_recovers_orthonormal_modes_and_amplitudes(steady_runs):
     grid = sf.io.runfile.grid_of(ds)
     u, t = grid.u, ds["t"].values
     modes = np.stack([np.sin(np.pi * u) ** 2, np.sin(2 * np.pi * u) * np.sin(np.pi * u)], axis=0)
-    w = at.node_weights(grid)
+    w = grid.weights
     modes /= np.sqrt(modes**2 @ w)[:, None]  # L2-normalised; the two are orthogonal by symmetry
     c1, c2 = np.cos(40 * t) - np.cos(40 * t).mean(), np.sin(90 * t) - np.sin(90 * t).mean()
     c2 -= (c2 @ c1) / (c1 @ c1) * c1  # uncorrelated in time, so the modes are the principal ones

@@ -1,7 +1,7 @@
 """Attractors of a shape-space trajectory: classification, period, PCA modes, Lyapunov exponent.
 
 Rigid motion never counts as change. The model is invariant under rotating the material frame
-about e1 (transversely isotropic stiffness and drag; the activities of DESIGN §1 are covariant),
+about e1 (transversely isotropic stiffness and drag; the activities are covariant; :mod:`shapeflow.model.symmetry`),
 so every observable here is a *shape invariant*: with z = Pi2 + i Pi3 the complex curvature,
 the curvature kappa = |z|, the twist Pi1 and the relative orientation conj(z_j) z_{j+1} of the
 curvature at neighbouring nodes (:func:`shape_invariants`). Together they fix the shape up to a
@@ -47,6 +47,7 @@ from shapeflow.io.runfile import grid_of, params_of, profiles_of, settings_of
 from shapeflow.model import initial
 from shapeflow.model.grid import Grid
 from shapeflow.model.params import ParameterError
+from shapeflow.model.symmetry import symmetry_generator
 from shapeflow.numerics.stepping import SolverSettings
 from shapeflow.solve.integrate import integrate
 
@@ -99,34 +100,17 @@ class ClassifierSettings:
 # ----------------------------------------------------------------------------
 
 
-def node_weights(grid: Grid) -> np.ndarray:
-    """Trapezoidal quadrature weights (N+1,) [L] of the nodes."""
-    w = np.zeros(grid.n + 1)
-    w[:-1] += 0.5 * grid.dm
-    w[1:] += 0.5 * grid.dm
-    return w
-
-
 def shape_invariants(Pi: np.ndarray, grid: Grid) -> np.ndarray:
     """Shape invariants (t, 4N + 2) [1/L] of the curvature-twist Pi (t, N+1, 3): kappa and Pi1 on
     the nodes and conj(z_j) z_{j+1} / kappa_rms (real and imaginary parts) on the cells, weighted by
     the square roots of the quadrature weights so that Euclidean norms are L2 norms over u."""
     z = Pi[..., 1] + 1j * Pi[..., 2]
     kappa = np.abs(z)
-    w = node_weights(grid)
+    w = grid.weights
     rms = np.sqrt(kappa**2 @ w)
     pair = np.conj(z[:, :-1]) * z[:, 1:] / np.where(rms > 0, rms, 1.0)[:, None]
     sw, sm = np.sqrt(w), np.sqrt(grid.dm)
     return np.concatenate([kappa * sw, Pi[..., 0] * sw, pair.real * sm, pair.imag * sm], axis=-1)
-
-
-def symmetry_generator(y: np.ndarray) -> np.ndarray:
-    """The tangent (6 (N-1),) of the rotation of the frame about e1 at state y: (w, Pi) ->
-    (0, -w3, w2, 0, -Pi3, Pi2) at every node (an exact solution of the variational equation)."""
-    x = y.reshape(-1, 6)
-    g = np.zeros_like(x)
-    g[:, 1], g[:, 2], g[:, 4], g[:, 5] = -x[:, 2], x[:, 1], -x[:, 5], x[:, 4]
-    return g.reshape(-1)
 
 
 # ----------------------------------------------------------------------------
@@ -232,7 +216,7 @@ def pca(
     if not 1 <= n_modes <= min(Pi.shape[0], Pi.shape[1] * Pi.shape[2]):
         raise ParameterError(f"n_modes={n_modes} must be in [1, min(frames, values per frame)]")
     mean = Pi.mean(axis=0)
-    sw = np.sqrt(node_weights(grid))[None, :, None]
+    sw = np.sqrt(grid.weights)[None, :, None]
     X = ((Pi - mean) * sw).reshape(Pi.shape[0], -1)
     U, S, Vt = np.linalg.svd(X, full_matrices=False)
     signs = np.sign(Vt[np.arange(Vt.shape[0]), np.argmax(np.abs(Vt), axis=1)])
@@ -423,7 +407,7 @@ def oscillation_rate(ds: xr.Dataset, fraction: float) -> float:
     """omega [1/T] = RMS of the exact d kappa/dt over RMS of kappa - its time mean, over the last
     ``fraction`` of the run (the angular frequency, for a sinusoidal oscillation)."""
     frames = window(ds, fraction)
-    w = node_weights(grid_of(ds))
+    w = grid_of(ds).weights
     kappa = ds["kappa"].values[frames]
     change = np.mean(((kappa - kappa.mean(axis=0)) ** 2) @ w)
     return float(np.sqrt(np.mean(kappa_rate(ds, frames) ** 2 @ w) / max(change, np.finfo(float).tiny)))
@@ -467,13 +451,13 @@ def classify(
     t, Pi, kappa = sel["t"].values, sel["Pi"].values, sel["kappa"].values
     F = shape_invariants(Pi, grid)
     scale = max(float(np.linalg.norm(F[-1])), np.finfo(float).tiny)
-    kappa_bar = float(np.mean(kappa @ node_weights(grid)))
+    kappa_bar = float(np.mean(kappa @ grid.weights))
     common = {
         "rule": rule,
         "kappa_bar": kappa_bar,
         "growth_rate": _growth_rate(ds, grid),
         "drift": float(np.max(np.linalg.norm(F - F[-1], axis=1)) / scale),
-        "amplitude": float(np.max(np.sqrt(((kappa - kappa.mean(axis=0)) ** 2) @ node_weights(grid)))),
+        "amplitude": float(np.max(np.sqrt(((kappa - kappa.mean(axis=0)) ** 2) @ grid.weights))),
         "lyapunov": lyapunov,
     }
     if rule == "paper":

@@ -32,6 +32,7 @@ import xarray as xr
 from scipy.interpolate import CubicSpline
 
 from shapeflow.analysis import observables
+from shapeflow.model.grid import trapezoid_weights
 from shapeflow.model.params import ParameterError
 from shapeflow.numerics.interpolation import cubic_interpolation_matrix
 from shapeflow.numerics.se3 import bracket, compose, se3_exp, so3_log
@@ -225,11 +226,8 @@ def reconstruct_dataset(
 
 
 def _mass_weights(u: np.ndarray) -> np.ndarray:
-    """Trapezoidal weights (N+1,) of the uniform mass per unit u, summing to 1."""
-    du = np.diff(u)
-    w = np.zeros(u.size)
-    w[:-1] += 0.5 * du
-    w[1:] += 0.5 * du
+    """Weights (N+1,) of the uniform mass per unit u, summing to 1 (the trapezoidal rule)."""
+    w = trapezoid_weights(u)
     return w / w.sum()
 
 

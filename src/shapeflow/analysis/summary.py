@@ -9,26 +9,27 @@ import xarray as xr
 
 from shapeflow.analysis.observables import kappa_rate, window
 from shapeflow.io.runfile import grid_of
+from shapeflow.model.grid import mean_speed
 
 
-def _mean_and_spread(x: np.ndarray) -> tuple[float, float]:
-    mean = float(np.mean(x))
+def _mean_and_spread(a: np.ndarray, weights: np.ndarray) -> tuple[float, float]:
+    """The rod's mean of |a| (:func:`shapeflow.model.grid.mean_speed`) and the relative spread of |a|, a (N+1, 3)."""
+    x = np.linalg.norm(a, axis=-1)
+    mean = mean_speed(a, weights)
     return mean, float((x.max() - x.min()) / mean) if mean > 0 else 0.0
 
 
 def summary(ds: xr.Dataset) -> dict[str, object]:
-    """Scalar observables at the final time (``speed_*`` = |v| over the rod, ``angular_speed_*``
-    = |Omega|, ``kappa_bar`` = integral of kappa du, ``kappa_max``), ``dkappa_dt_mean`` over the
+    """Scalar observables at the final time (``speed_*`` = |v| over the rod, its mean with the
+    quadrature weights, ``angular_speed_*`` = |Omega|, ``kappa_bar`` = integral of kappa du, ``kappa_max``), ``dkappa_dt_mean`` over the
     rod and the last 10% of the run, the solver's cost and status, the rigid motion in the
     lab from the reconstruction (``com_speed``, ``rotation_rate``, over the last 10%), and the
     attractor (``classification``, ``period``, ``lyapunov``: see :mod:`shapeflow.analysis.attractors`)."""
     grid = grid_of(ds)
     last = ds.isel(t=-1)
-    speed = np.linalg.norm(last["v"].values, axis=-1)
-    angular = np.linalg.norm(last["Omega"].values, axis=-1)
     kappa = last["kappa"].values
-    speed_mean, speed_spread = _mean_and_spread(speed)
-    ang_mean, ang_spread = _mean_and_spread(angular)
+    speed_mean, speed_spread = _mean_and_spread(last["v"].values, grid.weights)
+    ang_mean, ang_spread = _mean_and_spread(last["Omega"].values, grid.weights)
     config = json.loads(ds.attrs["config_json"])
     stats = config["stats"]
     out: dict[str, object] = {

@@ -1,6 +1,9 @@
-"""The shape-space right-hand side N(E) of the paper (SM Eq. S5 and "Numerical methods").
+"""The shape-space right-hand side N(E) of the paper (SM Eq. S5 and "Numerical methods"),
+discretised, with its exact Jacobian.
 
-This module is the only place with the physics. With D = d/du + Pi x and e1 = (1, 0, 0):
+The physics (constitutive laws, active densities, balance and compatibility laws) is in
+:mod:`shapeflow.model.physics`, the only place with it; this module discretises it. With
+D = d/du + Pi x and e1 = (1, 0, 0):
 
     F = kT (h - e1),  M = kR Pi                        (linear elasticity)
     f = e1 x (alpha Pi + eps Pi x e1)                   (active force density)
@@ -33,10 +36,22 @@ import scipy.sparse
 from numba import njit
 
 from shapeflow.model.grid import Grid
-from shapeflow.model.params import Params
+from shapeflow.model.params import ROW, Params
+from shapeflow.model.physics import (
+    active_density,
+    cross,
+    curvature_rate,
+    elastic_force,
+    elastic_moment,
+    force_balance,
+    strain_rate,
+    torque_balance,
+)
 
-#: Row indices of the coefficient table (see :data:`shapeflow.model.params.COEF_ROWS`).
-KT1, KT2, KR1, KR2, GT, GR, ALPHA, BETA, DELTA, EPS = range(10)
+#: Row indices of the coefficient table (from :data:`shapeflow.model.params.ROW`).
+KT1, KT2, KR1, KR2 = ROW["kT_par"], ROW["kT_perp"], ROW["kR_par"], ROW["kR_perp"]
+GT, GR = ROW["gT"], ROW["gR"]
+ALPHA, BETA, DELTA, EPS = ROW["alpha"], ROW["beta"], ROW["delta"], ROW["eps"]
 
 
 def _fields(y, coef, dm, dn):
@@ -52,41 +67,33 @@ def _fields(y, coef, dm, dn):
     W[1:-1] = x[:, 0:3]
     P[1:-1] = x[:, 3:6]
 
-    F = np.empty((n + 1, 3), dtype=y.dtype)
-    M = np.empty((n + 1, 3), dtype=y.dtype)
+    F = np.stack(elastic_force(coef[KT1], coef[KT2], *W.T), axis=-1)
+    M = np.stack(elastic_moment(coef[KR1], coef[KR2], *P.T), axis=-1)
     fa = np.zeros((n + 1, 3), dtype=y.dtype)
     ma = np.zeros((n + 1, 3), dtype=y.dtype)
-    F[:, 0] = coef[KT1] * W[:, 0]
-    F[:, 1] = coef[KT2] * W[:, 1]
-    F[:, 2] = coef[KT2] * W[:, 2]
-    M[:, 0] = coef[KR1] * P[:, 0]
-    M[:, 1] = coef[KR2] * P[:, 1]
-    M[:, 2] = coef[KR2] * P[:, 2]
-    fa[:, 1] = -coef[ALPHA] * P[:, 2] + coef[EPS] * P[:, 1]
-    fa[:, 2] = coef[ALPHA] * P[:, 1] + coef[EPS] * P[:, 2]
-    ma[:, 1] = -coef[DELTA] * P[:, 2] + coef[BETA] * P[:, 1]
-    ma[:, 2] = coef[DELTA] * P[:, 1] + coef[BETA] * P[:, 2]
+    fa[:, 1], fa[:, 2] = active_density(coef[ALPHA], coef[EPS], P[:, 1], P[:, 2])
+    ma[:, 1], ma[:, 2] = active_density(coef[DELTA], coef[BETA], P[:, 1], P[:, 2])
 
-    Pb = 0.5 * (P[1:] + P[:-1])
-    Fb = 0.5 * (F[1:] + F[:-1])
-    Mb = 0.5 * (M[1:] + M[:-1])
-    Hb = 0.5 * (W[1:] + W[:-1])
-    Hb[:, 0] += 1.0
+    def mid(a):
+        return tuple(0.5 * (a[1:] + a[:-1]).T)
+
+    Hb = mid(W)
+    Hb = (Hb[0] + 1.0, Hb[1], Hb[2])
     gT = 0.5 * (coef[GT, 1:] + coef[GT, :-1])
     gR = 0.5 * (coef[GR, 1:] + coef[GR, :-1])
-    v = ((F[1:] - F[:-1]) / dm[:, None] + np.cross(Pb, Fb) + 0.5 * (fa[1:] + fa[:-1])) / gT[:, None]
-    Om = (
-        (M[1:] - M[:-1]) / dm[:, None] + np.cross(Pb, Mb) + np.cross(Hb, Fb) + 0.5 * (ma[1:] + ma[:-1])
-    ) / gR[:, None]
+    dF = tuple(((F[1:] - F[:-1]) / dm[:, None]).T)
+    dM = tuple(((M[1:] - M[:-1]) / dm[:, None]).T)
+    v = np.stack(force_balance(dF, mid(P), mid(F), mid(fa)), axis=-1) / gT[:, None]
+    Om = np.stack(torque_balance(dM, mid(P), mid(M), Hb, mid(F), mid(ma)), axis=-1) / gR[:, None]
 
-    Pi = P[1:-1]
-    Hi = W[1:-1].copy()
-    Hi[:, 0] += 1.0
-    vn = 0.5 * (v[1:] + v[:-1])
-    On = 0.5 * (Om[1:] + Om[:-1])
+    Pi = tuple(P[1:-1].T)
+    Hi = (W[1:-1, 0] + 1.0, W[1:-1, 1], W[1:-1, 2])
+    dv = tuple(((v[1:] - v[:-1]) / dn[:, None]).T)
+    dOm = tuple(((Om[1:] - Om[:-1]) / dn[:, None]).T)
+    vn, On = mid(v), mid(Om)
     ydot = np.empty((n - 1, 6), dtype=y.dtype)
-    ydot[:, 0:3] = (v[1:] - v[:-1]) / dn[:, None] + np.cross(Pi, vn) + np.cross(Hi, On)
-    ydot[:, 3:6] = (Om[1:] - Om[:-1]) / dn[:, None] + np.cross(Pi, On)
+    ydot[:, 0:3] = np.stack(strain_rate(dv, Pi, vn, Hi, On), axis=-1)
+    ydot[:, 3:6] = np.stack(curvature_rate(dOm, Pi, On), axis=-1)
     return ydot, v, Om
 
 
@@ -102,11 +109,6 @@ rhs_numpy = _rhs  # plain numpy: the benchmark's baseline and the tests' referen
 # Compiled kernels: the same discretisation as _fields, node by node without
 # temporaries (the tests check that both agree to round-off).
 # ----------------------------------------------------------------------------
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _cross(a0, a1, a2, b0, b1, b2):
-    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -126,30 +128,27 @@ def midpoint_velocities(y, coef, dm, V):
         wl0, wl1, wl2, pl0, pl1, pl2 = _node(y, k, n)
         wr0, wr1, wr2, pr0, pr1, pr2 = _node(y, k + 1, n)
         r = k + 1
-        Fl0, Fl1, Fl2 = coef[KT1, k] * wl0, coef[KT2, k] * wl1, coef[KT2, k] * wl2
-        Fr0, Fr1, Fr2 = coef[KT1, r] * wr0, coef[KT2, r] * wr1, coef[KT2, r] * wr2
-        Ml0, Ml1, Ml2 = coef[KR1, k] * pl0, coef[KR2, k] * pl1, coef[KR2, k] * pl2
-        Mr0, Mr1, Mr2 = coef[KR1, r] * pr0, coef[KR2, r] * pr1, coef[KR2, r] * pr2
-        f1 = 0.5 * (-coef[ALPHA, k] * pl2 + coef[EPS, k] * pl1 - coef[ALPHA, r] * pr2 + coef[EPS, r] * pr1)
-        f2 = 0.5 * (coef[ALPHA, k] * pl1 + coef[EPS, k] * pl2 + coef[ALPHA, r] * pr1 + coef[EPS, r] * pr2)
-        m1 = 0.5 * (-coef[DELTA, k] * pl2 + coef[BETA, k] * pl1 - coef[DELTA, r] * pr2 + coef[BETA, r] * pr1)
-        m2 = 0.5 * (coef[DELTA, k] * pl1 + coef[BETA, k] * pl2 + coef[DELTA, r] * pr1 + coef[BETA, r] * pr2)
-        P0, P1, P2 = 0.5 * (pl0 + pr0), 0.5 * (pl1 + pr1), 0.5 * (pl2 + pr2)
-        F0, F1, F2 = 0.5 * (Fl0 + Fr0), 0.5 * (Fl1 + Fr1), 0.5 * (Fl2 + Fr2)
-        M0, M1, M2 = 0.5 * (Ml0 + Mr0), 0.5 * (Ml1 + Mr1), 0.5 * (Ml2 + Mr2)
-        H0, H1, H2 = 1.0 + 0.5 * (wl0 + wr0), 0.5 * (wl1 + wr1), 0.5 * (wl2 + wr2)
+        Fl0, Fl1, Fl2 = elastic_force(coef[KT1, k], coef[KT2, k], wl0, wl1, wl2)
+        Fr0, Fr1, Fr2 = elastic_force(coef[KT1, r], coef[KT2, r], wr0, wr1, wr2)
+        Ml0, Ml1, Ml2 = elastic_moment(coef[KR1, k], coef[KR2, k], pl0, pl1, pl2)
+        Mr0, Mr1, Mr2 = elastic_moment(coef[KR1, r], coef[KR2, r], pr0, pr1, pr2)
+        f1, f2 = active_density(coef[ALPHA, k], coef[EPS, k], pl1, pl2)
+        f1, f2 = active_density(coef[ALPHA, r], coef[EPS, r], pr1, pr2, f1, f2)
+        m1, m2 = active_density(coef[DELTA, k], coef[BETA, k], pl1, pl2)
+        m1, m2 = active_density(coef[DELTA, r], coef[BETA, r], pr1, pr2, m1, m2)
+        P = (0.5 * (pl0 + pr0), 0.5 * (pl1 + pr1), 0.5 * (pl2 + pr2))
+        F = (0.5 * (Fl0 + Fr0), 0.5 * (Fl1 + Fr1), 0.5 * (Fl2 + Fr2))
+        M = (0.5 * (Ml0 + Mr0), 0.5 * (Ml1 + Mr1), 0.5 * (Ml2 + Mr2))
+        H = (1.0 + 0.5 * (wl0 + wr0), 0.5 * (wl1 + wr1), 0.5 * (wl2 + wr2))
         inv_d = 1.0 / dm[k]
         igT = 2.0 / (coef[GT, k] + coef[GT, r])
         igR = 2.0 / (coef[GR, k] + coef[GR, r])
-        c0, c1, c2 = _cross(P0, P1, P2, F0, F1, F2)
-        V[k, 0] = ((Fr0 - Fl0) * inv_d + c0) * igT
-        V[k, 1] = ((Fr1 - Fl1) * inv_d + c1 + f1) * igT
-        V[k, 2] = ((Fr2 - Fl2) * inv_d + c2 + f2) * igT
-        c0, c1, c2 = _cross(P0, P1, P2, M0, M1, M2)
-        d0, d1, d2 = _cross(H0, H1, H2, F0, F1, F2)
-        V[k, 3] = ((Mr0 - Ml0) * inv_d + c0 + d0) * igR
-        V[k, 4] = ((Mr1 - Ml1) * inv_d + c1 + d1 + m1) * igR
-        V[k, 5] = ((Mr2 - Ml2) * inv_d + c2 + d2 + m2) * igR
+        dF = ((Fr0 - Fl0) * inv_d, (Fr1 - Fl1) * inv_d, (Fr2 - Fl2) * inv_d)
+        dM = ((Mr0 - Ml0) * inv_d, (Mr1 - Ml1) * inv_d, (Mr2 - Ml2) * inv_d)
+        b0, b1, b2 = force_balance(dF, P, F, (0.0, 0.5 * f1, 0.5 * f2))
+        V[k, 0], V[k, 1], V[k, 2] = b0 * igT, b1 * igT, b2 * igT
+        b0, b1, b2 = torque_balance(dM, P, M, H, F, (0.0, 0.5 * m1, 0.5 * m2))
+        V[k, 3], V[k, 4], V[k, 5] = b0 * igR, b1 * igR, b2 * igR
 
 
 @njit(cache=True, error_model="numpy")
@@ -157,20 +156,15 @@ def rhs_from_velocities(y, dn, V, out):
     """dy/dt into out (6 (N-1),) from the midpoint velocities V (N, 6)."""
     for i in range(dn.shape[0]):
         b = 6 * i
-        w0, w1, w2 = y[b], y[b + 1], y[b + 2]
-        p0, p1, p2 = y[b + 3], y[b + 4], y[b + 5]
+        P = (y[b + 3], y[b + 4], y[b + 5])
+        H = (1.0 + y[b], y[b + 1], y[b + 2])
         inv_d = 1.0 / dn[i]
-        vb0, vb1, vb2 = 0.5 * (V[i, 0] + V[i + 1, 0]), 0.5 * (V[i, 1] + V[i + 1, 1]), 0.5 * (V[i, 2] + V[i + 1, 2])
-        ob0, ob1, ob2 = 0.5 * (V[i, 3] + V[i + 1, 3]), 0.5 * (V[i, 4] + V[i + 1, 4]), 0.5 * (V[i, 5] + V[i + 1, 5])
-        a0, a1, a2 = _cross(p0, p1, p2, vb0, vb1, vb2)
-        c0, c1, c2 = _cross(1.0 + w0, w1, w2, ob0, ob1, ob2)
-        out[b] = (V[i + 1, 0] - V[i, 0]) * inv_d + a0 + c0
-        out[b + 1] = (V[i + 1, 1] - V[i, 1]) * inv_d + a1 + c1
-        out[b + 2] = (V[i + 1, 2] - V[i, 2]) * inv_d + a2 + c2
-        a0, a1, a2 = _cross(p0, p1, p2, ob0, ob1, ob2)
-        out[b + 3] = (V[i + 1, 3] - V[i, 3]) * inv_d + a0
-        out[b + 4] = (V[i + 1, 4] - V[i, 4]) * inv_d + a1
-        out[b + 5] = (V[i + 1, 5] - V[i, 5]) * inv_d + a2
+        vb = (0.5 * (V[i, 0] + V[i + 1, 0]), 0.5 * (V[i, 1] + V[i + 1, 1]), 0.5 * (V[i, 2] + V[i + 1, 2]))
+        ob = (0.5 * (V[i, 3] + V[i + 1, 3]), 0.5 * (V[i, 4] + V[i + 1, 4]), 0.5 * (V[i, 5] + V[i + 1, 5]))
+        dv = ((V[i + 1, 0] - V[i, 0]) * inv_d, (V[i + 1, 1] - V[i, 1]) * inv_d, (V[i + 1, 2] - V[i, 2]) * inv_d)
+        dO = ((V[i + 1, 3] - V[i, 3]) * inv_d, (V[i + 1, 4] - V[i, 4]) * inv_d, (V[i + 1, 5] - V[i, 5]) * inv_d)
+        out[b], out[b + 1], out[b + 2] = strain_rate(dv, P, vb, H, ob)
+        out[b + 3], out[b + 4], out[b + 5] = curvature_rate(dO, P, ob)
 
 
 @njit(cache=True, error_model="numpy")
@@ -237,16 +231,19 @@ def _midpoint_block(P, F, M, H, coef, j, sigma, dmk, igT, igR, out):
     _hat(M[0], M[1], M[2], out, 3, 3, -0.5)  # Om: P x M, the P part
     _hat_diag(H[0], H[1], H[2], t1, t2, t2, out, 3, 0, 0.5)  # Om: H x F, the F part
     _hat(F[0], F[1], F[2], out, 3, 0, -0.5)  # Om: H x F, the H part
-    # active densities (linear in Pi), averaged onto the midpoint
-    al, be, de, ep = coef[ALPHA, j], coef[BETA, j], coef[DELTA, j], coef[EPS, j]
-    out[1, 4] += 0.5 * ep
-    out[1, 5] -= 0.5 * al
-    out[2, 4] += 0.5 * al
-    out[2, 5] += 0.5 * ep
-    out[4, 4] += 0.5 * be
-    out[4, 5] -= 0.5 * de
-    out[5, 4] += 0.5 * de
-    out[5, 5] += 0.5 * be
+    # active densities (linear in Pi), averaged onto the midpoint: their columns d/dPi2, d/dPi3
+    f12, f22 = active_density(coef[ALPHA, j], coef[EPS, j], 1.0, 0.0)
+    f13, f23 = active_density(coef[ALPHA, j], coef[EPS, j], 0.0, 1.0)
+    m12, m22 = active_density(coef[DELTA, j], coef[BETA, j], 1.0, 0.0)
+    m13, m23 = active_density(coef[DELTA, j], coef[BETA, j], 0.0, 1.0)
+    out[1, 4] += 0.5 * f12
+    out[1, 5] += 0.5 * f13
+    out[2, 4] += 0.5 * f22
+    out[2, 5] += 0.5 * f23
+    out[4, 4] += 0.5 * m12
+    out[4, 5] += 0.5 * m13
+    out[5, 4] += 0.5 * m22
+    out[5, 5] += 0.5 * m23
     for b in range(6):
         for a in range(3):
             out[a, b] *= igT
@@ -259,9 +256,9 @@ def _node_times_block(p0, p1, p2, h0, h1, h2, a, B, out):
     for j in range(6):
         bt0, bt1, bt2 = B[0, j], B[1, j], B[2, j]
         bb0, bb1, bb2 = B[3, j], B[4, j], B[5, j]
-        c0, c1, c2 = _cross(p0, p1, p2, bt0, bt1, bt2)
-        d0, d1, d2 = _cross(h0, h1, h2, bb0, bb1, bb2)
-        e0, e1, e2 = _cross(p0, p1, p2, bb0, bb1, bb2)
+        c0, c1, c2 = cross((p0, p1, p2), (bt0, bt1, bt2))
+        d0, d1, d2 = cross((h0, h1, h2), (bb0, bb1, bb2))
+        e0, e1, e2 = cross((p0, p1, p2), (bb0, bb1, bb2))
         out[0, j] += a * bt0 + 0.5 * (c0 + d0)
         out[1, j] += a * bt1 + 0.5 * (c1 + d1)
         out[2, j] += a * bt2 + 0.5 * (c2 + d2)
@@ -289,12 +286,12 @@ def jacobian_into(y, coef, dm, dn, V, B, lower, diag, upper):
         wr0, wr1, wr2, pr0, pr1, pr2 = _node(y, k + 1, n)
         r = k + 1
         P[0], P[1], P[2] = 0.5 * (pl0 + pr0), 0.5 * (pl1 + pr1), 0.5 * (pl2 + pr2)
-        F[0] = 0.5 * (coef[KT1, k] * wl0 + coef[KT1, r] * wr0)
-        F[1] = 0.5 * (coef[KT2, k] * wl1 + coef[KT2, r] * wr1)
-        F[2] = 0.5 * (coef[KT2, k] * wl2 + coef[KT2, r] * wr2)
-        M[0] = 0.5 * (coef[KR1, k] * pl0 + coef[KR1, r] * pr0)
-        M[1] = 0.5 * (coef[KR2, k] * pl1 + coef[KR2, r] * pr1)
-        M[2] = 0.5 * (coef[KR2, k] * pl2 + coef[KR2, r] * pr2)
+        Fl = elastic_force(coef[KT1, k], coef[KT2, k], wl0, wl1, wl2)
+        Fr = elastic_force(coef[KT1, r], coef[KT2, r], wr0, wr1, wr2)
+        Ml = elastic_moment(coef[KR1, k], coef[KR2, k], pl0, pl1, pl2)
+        Mr = elastic_moment(coef[KR1, r], coef[KR2, r], pr0, pr1, pr2)
+        F[0], F[1], F[2] = 0.5 * (Fl[0] + Fr[0]), 0.5 * (Fl[1] + Fr[1]), 0.5 * (Fl[2] + Fr[2])
+        M[0], M[1], M[2] = 0.5 * (Ml[0] + Mr[0]), 0.5 * (Ml[1] + Mr[1]), 0.5 * (Ml[2] + Mr[2])
         H[0], H[1], H[2] = 1.0 + 0.5 * (wl0 + wr0), 0.5 * (wl1 + wr1), 0.5 * (wl2 + wr2)
         igT = 2.0 / (coef[GT, k] + coef[GT, r])
         igR = 2.0 / (coef[GR, k] + coef[GR, r])

@@ -23,10 +23,31 @@ MAX_INTERVALS = 100_000
 SPACINGS = ("uniform", "clustered")
 
 
+def trapezoid_weights(u: np.ndarray) -> np.ndarray:
+    """Trapezoidal quadrature weights (m,) [L] of the nodes u (m,): int f du = weights @ f."""
+    w = np.empty(u.size)
+    w[0], w[-1] = 0.5 * (u[1] - u[0]), 0.5 * (u[-1] - u[-2])
+    w[1:-1] = 0.5 * (u[2:] - u[:-2])
+    return w
+
+
+def rod_mean(values: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Mean over the rod, int values du / int du, of node values (..., m) with the nodes'
+    quadrature weights (m,) (:func:`trapezoid_weights`, or a spectral rule's)."""
+    return np.asarray(values) @ weights / np.sum(weights)
+
+
+def mean_speed(v: np.ndarray, weights: np.ndarray) -> float:
+    """The rod's speed [L/T]: the mean of |v| over the rod (:func:`rod_mean`), v (m, 3) on the nodes.
+    Applied to Omega it is the rotation rate [1/T]."""
+    return float(rod_mean(np.linalg.norm(v, axis=-1), weights))
+
+
 @dataclass(frozen=True)
 class Grid:
     """N intervals on [0, L]. Attributes: ``u`` (N+1,), ``dm`` (N,) cell widths,
-    ``dn`` (N-1,) interior-node widths (u_{i+1} - u_{i-1}) / 2."""
+    ``dn`` (N-1,) interior-node widths (u_{i+1} - u_{i-1}) / 2, ``weights`` (N+1,) the nodes'
+    trapezoidal quadrature weights [L] (:func:`trapezoid_weights`; ``dn`` at the interior nodes)."""
 
     n: int = 100
     L: float = 1.0
@@ -35,6 +56,7 @@ class Grid:
     u: np.ndarray = field(init=False, repr=False, compare=False)
     dm: np.ndarray = field(init=False, repr=False, compare=False)
     dn: np.ndarray = field(init=False, repr=False, compare=False)
+    weights: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if isinstance(self.n, bool) or not isinstance(self.n, (int, np.integer)) or not MIN_INTERVALS <= self.n <= MAX_INTERVALS:
@@ -54,7 +76,8 @@ class Grid:
         object.__setattr__(self, "n", int(self.n))
         object.__setattr__(self, "u", u)
         object.__setattr__(self, "dm", np.diff(u))
-        object.__setattr__(self, "dn", 0.5 * (u[2:] - u[:-2]))
+        object.__setattr__(self, "weights", trapezoid_weights(u))
+        object.__setattr__(self, "dn", self.weights[1:-1].copy())
 
     @property
     def n_interior(self) -> int:
@@ -65,8 +88,8 @@ class Grid:
         return 6 * (self.n - 1)
 
     def integrate(self, f: np.ndarray, axis: int = -1) -> np.ndarray:
-        """Trapezoidal integral over u of node values ``f`` along ``axis``."""
-        return np.trapezoid(f, self.u, axis=axis)
+        """Trapezoidal integral over u of node values ``f`` along ``axis`` (with ``weights``)."""
+        return np.moveaxis(np.asarray(f), axis, -1) @ self.weights
 
     def as_dict(self) -> dict[str, object]:
         return {"n": self.n, "L": self.L, "spacing": self.spacing, "stretch": self.stretch}

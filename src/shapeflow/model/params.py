@@ -1,6 +1,6 @@
 """Parameters of an active rod: stiffness, drag, length and the four activities.
 
-Units are the paper's nondimensional ones (DESIGN §1): lengths in L, times in
+Units are the paper's nondimensional ones (docs/theory.md, "Units and nondimensionalisation"): lengths in L, times in
 T = gT L^4 / kR_perp, so that by default kR_perp = gT = L = 1.
 
 Names (used throughout the package):
@@ -41,7 +41,7 @@ class ParameterError(ValueError):
 
 @dataclass(frozen=True)
 class Params:
-    """Physical parameters of a uniform active rod (nondimensional, DESIGN §1)."""
+    """Physical parameters of a uniform active rod (nondimensional; docs/theory.md, "Units and nondimensionalisation")."""
 
     kT_par: float = 1e4
     kT_perp: float = 1e4
@@ -94,3 +94,5 @@ class Params:
 
 #: Row order of the coefficient table passed to the compiled kernels.
 COEF_ROWS = ("kT_par", "kT_perp", "kR_par", "kR_perp", "gT", "gR", "alpha", "beta", "delta", "eps")
+#: Row index of each coefficient in that table, e.g. ``coef[ROW["alpha"]]``.
+ROW: dict[str, int] = {name: i for i, name in enumerate(COEF_ROWS)}

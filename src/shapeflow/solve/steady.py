@@ -62,9 +62,19 @@ from scipy.optimize import brentq
 
 from shapeflow.io.runfile import grid_of, params_of
 from shapeflow.model import dynamics
-from shapeflow.model.grid import Grid
+from shapeflow.model.grid import Grid, mean_speed
 from shapeflow.model.initial import pack, unpack
 from shapeflow.model.params import ACTIVITIES, ParameterError, Params
+from shapeflow.model.physics import (
+    active_density,
+    curvature_rate,
+    elastic_force,
+    elastic_moment,
+    force_balance,
+    strain_rate,
+    torque_balance,
+)
+from shapeflow.model.symmetry import e1_cross, symmetry_generator
 from shapeflow.numerics import continuation
 from shapeflow.numerics.continuation import Branch, ConvergenceError, Factorization
 from shapeflow.numerics.interpolation import cubic_interpolation_matrix
@@ -80,13 +90,6 @@ RETURN_KAPPA = 1e-2  #: max curvature [1/L] at which a traced branch counts as b
 MOTION_TOL = 1e-6  #: a shape rotates when rotation_rate L > MOTION_TOL speed
 DEFAULT_SIZE = 32  #: Chebyshev intervals of the filament collocation (hairpin rotation rate converged to 5e-9)
 FINE_POINTS = 2001  #: points on which the filament's max curvature is taken
-
-
-def e1_cross(a: np.ndarray) -> np.ndarray:
-    """e1 x a for vectors along the last axis (..., 3): the generator of rotations about e1."""
-    out = np.zeros_like(a)
-    out[..., 1], out[..., 2] = -a[..., 2], a[..., 1]
-    return out
 
 
 class NoSteadyShape(RuntimeError):
@@ -189,13 +192,13 @@ class SteadyShape:
         return out
 
 
-def _observables(integrate: Callable[[np.ndarray], float], L: float, v: np.ndarray, Omega: np.ndarray, Pi: np.ndarray) -> dict[str, float]:
-    """speed, rotation_rate (means over the rod) and kappa_bar from node values (m, 3), with the
-    model's quadrature ``integrate`` over u in [0, L]."""
+def _observables(weights: np.ndarray, v: np.ndarray, Omega: np.ndarray, Pi: np.ndarray) -> dict[str, float]:
+    """speed, rotation_rate (:func:`shapeflow.model.grid.mean_speed`) and kappa_bar from node
+    values (m, 3), with the model's quadrature weights (m,) over u in [0, L]."""
     return {
-        "speed": float(integrate(np.linalg.norm(v, axis=-1))) / L,
-        "rotation_rate": float(integrate(np.linalg.norm(Omega, axis=-1))) / L,
-        "kappa_bar": float(integrate(np.hypot(Pi[:, 1], Pi[:, 2]))),
+        "speed": mean_speed(v, weights),
+        "rotation_rate": mean_speed(Omega, weights),
+        "kappa_bar": float(np.hypot(Pi[:, 1], Pi[:, 2]) @ weights),
     }
 
 
@@ -249,12 +252,12 @@ class FullModel(_SteadyProblem):
     def arclength_weights(self) -> np.ndarray:
         """Weights of the continuation norm: |dx|^2 = int |dPi|^2 du (trapezoid), (6 (N-1) + 1,)."""
         w = np.zeros((self.grid.n - 1, 6))
-        w[:, 3:] = self.grid.dn[:, None]
+        w[:, 3:] = self.grid.weights[1:-1, None]
         return np.concatenate([w.reshape(-1), [0.0]])
 
     def rotated(self, x: np.ndarray) -> np.ndarray:
         """T y: the state's tangent to its orbit under rotations about e1 (6 (N-1),)."""
-        return e1_cross(x[:-1].reshape(-1, 2, 3)).reshape(-1)
+        return symmetry_generator(x[:-1])
 
     def with_reference(self, x_ref: np.ndarray) -> "FullModel":
         c = self.rotated(x_ref)
@@ -300,7 +303,7 @@ class FullModel(_SteadyProblem):
         v, Omega = dynamics.node_velocities(y, self._coef(p), self.grid)
         return SteadyShape(
             self.name, self.parameter, self._p(p), self.grid.u, h, Pi, v, Omega,
-            **_observables(self.grid.integrate, self.grid.L, v, Omega, Pi), kappa_max=float(np.max(np.hypot(Pi[:, 1], Pi[:, 2]))),
+            **_observables(self.grid.weights, v, Omega, Pi), kappa_max=float(np.max(np.hypot(Pi[:, 1], Pi[:, 2]))),
             drift=float(x[-1]), residual=residual, eigenvalues=eigenvalues,
         )  # fmt: skip
 
@@ -369,28 +372,33 @@ def _clenshaw_curtis(n: int) -> np.ndarray:
     return 0.5 * w
 
 
-#: Fields of the filament BVP, in the order of the unknown vector (field-major).
-FILAMENT_FIELDS = ("Pi2", "Pi3", "M1", "F1", "F2", "F3", "v1", "v2", "v3", "Omega1", "Omega2", "Omega3")
+# Fields of the filament BVP in the order of the unknown vector (field-major):
+# Pi2, Pi3, M1, F1, F2, F3, v1, v2, v3, Omega1, Omega2, Omega3.
 _PI, _M1, _F, _V, _OM = slice(0, 2), 2, slice(3, 6), slice(6, 9), slice(9, 12)
 _BC_FIELDS = (0, 1, 2, 3, 4, 5)  # Pi2, Pi3, M1, F1, F2, F3 vanish at both ends (M = F = 0)
 _VECTOR_FIELDS = ([2, 0, 1], [3, 4, 5], [6, 7, 8], [9, 10, 11])  # M = (M1, kb Pi2, kb Pi3), F, v, Omega
 
 
-def filament_ode(z: np.ndarray, params: Params) -> np.ndarray:
-    """dz/du of the rigid-motion BVP (see the module docstring); z (12, m), real or complex."""
-    kb = params.kR_perp
+def filament_ode(z: np.ndarray, p: Params) -> np.ndarray:
+    """dz/du of the rigid-motion BVP (see the module docstring); z (12, m), real or complex.
+
+    The balance and compatibility laws of :mod:`shapeflow.model.physics` at h = e1, Pi1 = 0,
+    solved for the derivatives: F' = gT v - (Pi x F + f), M' = gR Omega - (Pi x M + e1 x F + m),
+    v' = -(Pi x v + e1 x Omega), Omega' = -Pi x Omega (dPi/dt = 0; the slack enters the residual).
+    """
     zero = np.zeros_like(z[0])
-    Pi = np.stack([zero, z[0], z[1]], axis=-1)
-    M = np.stack([z[2], kb * z[0], kb * z[1]], axis=-1)
-    F, v, Om = z[_F].T, z[_V].T, z[_OM].T
-    p = params
-    f = np.stack([zero, -p.alpha * z[1] + p.eps * z[0], p.alpha * z[0] + p.eps * z[1]], axis=-1)
-    m = np.stack([zero, -p.delta * z[1] + p.beta * z[0], p.delta * z[0] + p.beta * z[1]], axis=-1)
-    dF = p.gT * v - np.cross(Pi, F) - f
-    dM = p.gR * Om - np.cross(Pi, M) - e1_cross(F) - m
-    dv = -np.cross(Pi, v) - e1_cross(Om)
-    dOm = -np.cross(Pi, Om)
-    return np.concatenate([dM[:, 1:].T / kb, dM[:, :1].T, dF.T, dv.T, dOm.T])
+    Pi, e1 = (zero, z[0], z[1]), (zero + 1.0, zero, zero)
+    _, M2, M3 = elastic_moment(p.kR_par, p.kR_perp, zero, z[0], z[1])
+    M = (z[2], M2, M3)  # M1: the twisting moment, a Lagrange multiplier
+    F, v, Om = tuple(z[_F]), tuple(z[_V]), tuple(z[_OM])
+    f = (zero, *active_density(p.alpha, p.eps, z[0], z[1]))
+    m = (zero, *active_density(p.delta, p.beta, z[0], z[1]))
+    none = (zero, zero, zero)  # each law with its u-derivative left out, then solved for it
+    dF = p.gT * z[_V] - np.array(force_balance(none, Pi, F, f))
+    dM = p.gR * z[_OM] - np.array(torque_balance(none, Pi, M, e1, F, m))
+    dv = -np.array(strain_rate(none, Pi, v, e1, Om))
+    dOm = -np.array(curvature_rate(none, Pi, Om))
+    return np.concatenate([dM[1:] / p.kR_perp, dM[:1], dF, dv, dOm])
 
 
 @dataclass(frozen=True, eq=False)
@@ -509,8 +517,9 @@ class FilamentModel(_SteadyProblem):
         last, p = run.isel(t=-1), params_of(run)
         W = cubic_interpolation_matrix(run["u"].values, self.cheb.u)
         h, Pi, v, Omega = (last[name].values for name in ("h", "Pi", "v", "Omega"))
-        F = (h - np.array([1.0, 0.0, 0.0])) * np.array([p.kT_par, p.kT_perp, p.kT_perp])
-        z = np.concatenate([Pi[:, 1:].T, p.kR_par * Pi[:, :1].T, F.T, v.T, Omega.T]) @ W.T
+        F = np.array(elastic_force(p.kT_par, p.kT_perp, h[:, 0] - 1.0, h[:, 1], h[:, 2]))
+        M1 = elastic_moment(p.kR_par, p.kR_perp, *Pi.T)[0]
+        z = np.concatenate([Pi[:, 1:].T, M1[None], F, v.T, Omega.T]) @ W.T
         return self.pad(z.reshape(-1))
 
     def shape(self, x: np.ndarray, p: float, residual: float = math.nan, eigenvalues: np.ndarray | None = None) -> SteadyShape:
@@ -522,7 +531,7 @@ class FilamentModel(_SteadyProblem):
         v, Omega = z[_V].T, z[_OM].T
         fine = self.cheb.interpolation(np.linspace(0.0, 1.0, FINE_POINTS)) @ z[_PI].T
         return SteadyShape(
-            self.name, self.parameter, self._p(p), u, h, Pi, v, Omega, **_observables(lambda f: self.cheb.w @ f, 1.0, v, Omega, Pi),
+            self.name, self.parameter, self._p(p), u, h, Pi, v, Omega, **_observables(self.cheb.w, v, Omega, Pi),
             kappa_max=float(np.max(np.hypot(fine[:, 0], fine[:, 1]))), drift=float(x[-1]), residual=residual,
             eigenvalues=eigenvalues,
         )  # fmt: skip
