@@ -31,6 +31,7 @@ from scipy.linalg import lapack
 
 import shapeflow as sf
 from shapeflow.model import dynamics, initial
+from shapeflow.model.grid import mean_speed
 from shapeflow.numerics import rodas
 from shapeflow.numerics.stepping import output_times
 from shapeflow.solve.integrate import integrate
@@ -58,7 +59,7 @@ def observables(grid: sf.Grid, params: sf.Params, t: np.ndarray, Y: np.ndarray) 
     """Final mean speed and the period of the midpoint Pi3."""
     v, _ = dynamics.node_velocities(Y[-1], params.coefficients(grid.n + 1), grid)
     mid = Y[:, 6 * (grid.n // 2 - 1) + 5]
-    return {"speed": float(np.linalg.norm(v, axis=1).mean()), "period": period(t, mid)}
+    return {"speed": mean_speed(v, grid.weights), "period": period(t, mid)}
 
 
 def run_shapeflow(params: sf.Params, grid: sf.Grid, t_out: np.ndarray, method: str) -> dict:

@@ -344,7 +344,7 @@ def test_cli_is_wired_into_the_main_app():
 
 @pytest.mark.slow
 def test_figures(tmp_path):
-    from shapeflow.viz.steady_plots import steady_figures
+    from shapeflow.paper.panels import steady_figures
 
     paths = steady_figures(tmp_path, sim_points=2)
     assert len(paths) == 3 and all(p.stat().st_size > 0 for p in paths)

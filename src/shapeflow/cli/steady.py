@@ -105,7 +105,7 @@ def figures_command(
     sim_points: Annotated[int, typer.Option(help="Simulations overlaid on each branch.")] = 6,
 ) -> None:
     """Write Figs. 2(f), 2(j) and S1/S3 (steady shapes) as PNGs."""
-    from shapeflow.viz.steady_plots import steady_figures
+    from shapeflow.paper.panels import steady_figures
 
     for path in steady_figures(out, model, sim_points):
         typer.echo(str(path))
@@ -148,10 +148,12 @@ def continue_command(
         "stable_points": int(result.stable.sum()),
     }
     if plot is not None:
-        from shapeflow.viz.steady_plots import branch_figure, simulated_points
+        from shapeflow.paper.runs import simulated_points
+        from shapeflow.viz.steady_plots import branch_figure
+        from shapeflow.viz.style import save_figure
 
         sims = simulated_points(params, own, np.linspace(result.p.min(), result.p.max(), sim_points)) if sim_points else None
-        summary["plot"] = str(branch_figure(plot, result, shape, sims))
+        summary["plot"] = str(save_figure(branch_figure(result, shape, sims), plot))
     if as_json:
         typer.echo(json.dumps(summary))
         return

@@ -25,7 +25,7 @@ from scipy.optimize import brentq
 from shapeflow.analysis.reconstruct import centre_of_mass_velocity, reconstruct_dataset
 from shapeflow.io.runfile import grid_of
 from shapeflow.model import initial
-from shapeflow.model.grid import Grid
+from shapeflow.model.grid import Grid, rod_mean
 from shapeflow.model.initial import pack
 from shapeflow.model.params import Params
 from shapeflow.numerics.stepping import SolverSettings
@@ -50,9 +50,9 @@ AMPLITUDE_WINDOW = 0.05
 
 
 def rod_speed(ds: xr.Dataset) -> np.ndarray:
-    """Rod-averaged |v| (t,) [L/T] (trapezoid over u): the ``speed`` of :mod:`shapeflow.solve.steady`."""
-    grid = grid_of(ds)
-    return grid.integrate(np.linalg.norm(ds["v"].values, axis=-1), axis=1) / grid.L
+    """The rod's speed (t,) [L/T] at every saved time (:func:`shapeflow.model.grid.mean_speed`, as
+    ``speed_mean`` of the summary and ``speed`` of :mod:`shapeflow.solve.steady`)."""
+    return rod_mean(np.linalg.norm(ds["v"].values, axis=-1), grid_of(ds).weights)
 
 
 def kappa_bar(ds: xr.Dataset) -> np.ndarray:

@@ -21,6 +21,7 @@ import xarray as xr
 from shapeflow.analysis import reconstruct
 from shapeflow.model.params import ParameterError
 from shapeflow.viz import plot
+from shapeflow.viz.style import STYLE
 
 CAMERAS = ("follow", "fixed")
 FORMATS = (".mp4", ".gif")
@@ -101,7 +102,7 @@ class FrameRenderer:
         path[np.any(np.abs(path - centre) > half, axis=1)] = np.nan  # 3D axes do not clip lines
         self.path.set_data_3d(*path.T)
         plot.set_cube(self.ax3d, centre, half)
-        self.ax3d.set_title(f"t = {t:.4f} T", fontsize=plot.STYLE["axes.titlesize"])
+        self.ax3d.set_title(f"t = {t:.4f} T", fontsize=STYLE["axes.titlesize"])
         self.time_line.set_xdata([t, t])
         self.fig.canvas.draw()
         return np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()

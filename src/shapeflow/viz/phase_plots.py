@@ -15,12 +15,12 @@ import numpy as np
 import xarray as xr
 from matplotlib.axes import Axes
 from matplotlib.colors import ListedColormap
-from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
 from shapeflow.analysis.attractors import CLASSES
 from shapeflow.model.params import ACTIVITIES, ParameterError
 from shapeflow.solve.stability import Boundaries, Box, stability_boundaries
+from shapeflow.viz.style import new_figure, save_figure
 
 #: Classes drawn, in legend order, with their colours (failed points in black).
 LABELS = (*CLASSES, "failed")
@@ -96,14 +96,11 @@ def phase_diagram_figure(
 ) -> Path:
     """Draw the classified (x, y) plane into ``path`` (PNG, SVG, PDF by suffix), with the
     (alpha, beta) stability ``boundaries`` over it if given."""
-    fig = Figure(figsize=(7.0, 5.0), layout="constrained")
+    fig = new_figure((7.0, 5.0))
     ax = fig.add_subplot()
     plot_phase_diagram(ax, view, x, y)
     if boundaries is not None:
         plot_boundaries_over(ax, boundaries)
     s = json.loads(view.attrs["settings_json"])
     ax.set_title(f"attractors of {view.sizes['point']} points (N = {s['n']}, t = {s['t_end']:g} T)", fontsize=10)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=150)
-    return path
+    return save_figure(fig, path)

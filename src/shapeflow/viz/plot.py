@@ -20,13 +20,13 @@ import matplotlib as mpl
 import numpy as np
 import xarray as xr
 from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from shapeflow.analysis import attractors, reconstruct
 from shapeflow.model.params import ParameterError
+from shapeflow.viz.style import new_figure, save_figure, style
 
 #: Colour map of the scalar curvature, in every figure, movie and the viewer.
 CMAP = "viridis"
@@ -37,35 +37,6 @@ TUBE_SIDES = 16
 
 #: Default length of centre-of-mass path covered by the snapshots of :func:`rod_snapshots` [L].
 SNAPSHOT_SPAN = 3.0
-
-#: Style of every figure of the package (publication sizes: 8-9 pt text).
-STYLE = {
-    "font.size": 9,
-    "axes.titlesize": 9,
-    "axes.labelsize": 9,
-    "legend.fontsize": 7,
-    "xtick.labelsize": 8,
-    "ytick.labelsize": 8,
-    "axes.linewidth": 0.8,
-    "lines.linewidth": 1.2,
-}
-
-#: File types :func:`save_figure` writes, by suffix.
-FORMATS = (".png", ".pdf", ".svg")
-
-
-def style():
-    """Context manager: draw in :data:`STYLE` (text sizes are read when artists are made)."""
-    return mpl.rc_context(STYLE)
-
-
-def new_figure(figsize: tuple[float, float] = (4.5, 3.2)) -> Figure:
-    """A Figure [inches] with constrained layout on the Agg canvas, in :data:`STYLE`."""
-    with style():
-        fig = Figure(figsize=figsize, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
 
 def _axes(ax: Axes | None, projection: str | None = None) -> Axes:
     if ax is not None:
@@ -429,14 +400,3 @@ def figure(ds: xr.Dataset, kind: str) -> Figure:
         fig = new_figure(spec.figsize)
         spec.draw(ds, fig)
     return fig
-
-
-def save_figure(fig: Figure, path: str | Path, dpi: int = 200) -> Path:
-    """Write ``fig`` to ``path`` (.png at ``dpi``, or vector .pdf / .svg), creating its folder."""
-    path = Path(path)
-    if path.suffix.lower() not in FORMATS:
-        raise ParameterError(f"figure file {path.name!r}: the suffix must be one of {', '.join(FORMATS)}")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with style():
-        fig.savefig(path, dpi=dpi)
-    return path

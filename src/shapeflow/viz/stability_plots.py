@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.axes import Axes
-from matplotlib.figure import Figure
 
 from shapeflow.solve import stability
 from shapeflow.solve.stability import DEFAULT_SIZE, Boundaries
+from shapeflow.viz.style import new_figure, save_figure
 
 MuNu = Callable[[float], tuple[complex, complex]]
 
@@ -102,31 +102,24 @@ def plot_boundaries(ax: Axes, boundaries: Boundaries) -> None:
 
 def boundaries_figure(boundaries: Boundaries, path: Path) -> Path:
     """Draw :func:`plot_boundaries` into ``path`` (PNG, SVG, PDF... by suffix)."""
-    fig = Figure(figsize=(6.0, 4.5), layout="constrained")
+    fig = new_figure((6.0, 4.5))
     plot_boundaries(fig.add_subplot(), boundaries)
-    return _save(fig, path)
-
-
-def _save(fig: Figure, path: Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=150)
-    return path
+    return save_figure(fig, path)
 
 
 def stability_figures(outdir: Path, size: int = DEFAULT_SIZE) -> list[Path]:
     """Write the four stability figures (Figs. 2(e), 2(i), 3(d), 3(g)) as PNGs into ``outdir``."""
     outdir = Path(outdir)
-    fig_e = Figure(figsize=(5.0, 4.0), layout="constrained")
+    fig_e = new_figure((5.0, 4.0))
     plot_spectrum_vs_alpha(fig_e.add_subplot(), size=size)
-    fig_i = Figure(figsize=(5.0, 4.0), layout="constrained")
+    fig_i = new_figure((5.0, 4.0))
     plot_spectrum_vs_delta(fig_i.add_subplot(), size=size)
-    fig_d = Figure(figsize=(9.0, 4.0), layout="constrained")
+    fig_d = new_figure((9.0, 4.0))
     ax_re, ax_im = fig_d.subplots(1, 2)
     plot_leading_pair(ax_re, ax_im, size=size)
     return [
-        _save(fig_e, outdir / "fig2e_spectrum_alpha.png"),
-        _save(fig_i, outdir / "fig2i_spectrum_delta.png"),
-        _save(fig_d, outdir / "fig3d_leading_pair_beta5.png"),
+        save_figure(fig_e, outdir / "fig2e_spectrum_alpha.png"),
+        save_figure(fig_i, outdir / "fig2i_spectrum_delta.png"),
+        save_figure(fig_d, outdir / "fig3d_leading_pair_beta5.png"),
         boundaries_figure(stability.stability_boundaries(size), outdir / "fig3g_boundaries.png"),
     ]

@@ -2,39 +2,24 @@
 hairpin's rotation rate against delta with its jump (Fig. 2(j)), a traced branch with simulated
 points over it, and the threshold mode shapes of SM Figs. S1 and S3.
 
-Uses matplotlib's object API (``matplotlib.figure.Figure``, Agg canvas), like
-:mod:`shapeflow.viz.stability_plots`. Speeds in L/T, rotation rates in 1/T.
+The functions draw what they are given (traced branches, simulated points: computed by the
+caller, e.g. :mod:`shapeflow.paper.panels`) and return a Figure of :mod:`shapeflow.viz.style`,
+saved with :func:`shapeflow.viz.style.save_figure`. Speeds in L/T, rotation rates in 1/T.
 """
 
 from __future__ import annotations
-
-from pathlib import Path
 
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from shapeflow.analysis.reconstruct import integrate_phi
-from shapeflow.analysis.summary import summary
-from shapeflow.model.params import Params
 from shapeflow.solve import stability, steady, weakly_nonlinear
-from shapeflow.solve.simulate import simulate
+from shapeflow.viz.style import new_figure
 
 #: Observable plotted for each shape's branch.
 QUANTITY = {"u": "speed", "hairpin": "rotation_rate"}
 LABEL = {"speed": "speed $v$ [$L/T$]", "rotation_rate": r"rotation rate $|\Omega|$ [$1/T$]"}
-SIM_T_END = 1.5  #: simulated time [T] of each overlaid run (from the paper's initial condition)
-
-
-def simulated_points(params: Params, parameter: str, values: np.ndarray, t_end: float = SIM_T_END) -> dict[str, np.ndarray]:
-    """Final speed_mean and angular_speed_mean of simulations at ``parameter`` = each of ``values``
-    (others from ``params``), from the paper's initial condition: {parameter, speed, rotation_rate}."""
-    runs = [summary(simulate(params.replace(**{parameter: float(p)}), t_end, n_out=10)) for p in values]
-    return {
-        parameter: np.asarray(values, dtype=float),
-        "speed": np.array([r["speed_mean"] for r in runs]),
-        "rotation_rate": np.array([r["angular_speed_mean"] for r in runs]),
-    }
 
 
 def plot_branch(ax: Axes, result: steady.BranchResult, quantity: str, simulated: dict[str, np.ndarray] | None = None, label: str = "steady branch") -> None:
@@ -58,39 +43,43 @@ def plot_branch(ax: Axes, result: steady.BranchResult, quantity: str, simulated:
     ax.legend(fontsize=8)
 
 
-def speed_figure(path: Path, model: str = "full", alpha_max: float = 100.0, simulated: dict[str, np.ndarray] | None = None) -> Path:
-    """Fig. 2(f): the U-shape's speed from alpha_c to alpha_max, with the weakly nonlinear law
-    v = C sqrt(alpha - alpha_c) and the exact v = 2 alpha sin(kappa_bar / 2) on the branch."""
-    result = steady.branch_from_threshold(Params(), "u", alpha_max, model)
-    fig = Figure(figsize=(5.5, 4.0))
-    ax = fig.subplots()
+def speed_figure(result: steady.BranchResult, simulated: dict[str, np.ndarray] | None = None) -> Figure:
+    """Fig. 2(f): the U-shape's speed on its branch ``result`` (from alpha_c, with stability), with
+    the weakly nonlinear law v = C sqrt(alpha - alpha_c), the exact v = 2 alpha sin(kappa_bar / 2)
+    on the branch and the ``simulated`` points ({"alpha", "speed"})."""
+    fig = new_figure()
+    ax = fig.add_subplot()
     plot_branch(ax, result, "speed", simulated)
     law = weakly_nonlinear.amplitude_equation()
-    alpha = np.linspace(law.alpha_c, alpha_max, 300)
+    alpha = np.linspace(law.alpha_c, result.p.max(), 300)
     ax.plot(alpha, law.speed(alpha), "k--", lw=0.9, label=rf"${law.speed_constant:.4g}\sqrt{{\alpha-\alpha_c}}$ (weakly nonlinear)")
     exact = [2.0 * s.p * np.sin(s.kappa_bar / 2.0) / s.params.gT for s in result.shapes]
     ax.plot(result.p, exact, "x", color="C2", ms=4, label=r"$2\alpha\sin(\bar\kappa/2)$")
-    ax.set_title(f"U-shape speed ({model} model)")
-    ax.legend(fontsize=8)
-    return _save(fig, path)
+    ax.set_title(f"U-shape speed ({result.shapes[0].model} model)")
+    ax.legend(fontsize=7)
+    return fig
 
 
-def rotation_figure(path: Path, model: str = "full", delta_max: float = 11.0, simulated: dict[str, np.ndarray] | None = None) -> Path:
-    """Fig. 2(j): the hairpin branch from delta_c (subcritical, through its fold) to delta_max,
-    and the straight rod (rotation rate 0, stable below delta_c): the jump at delta_c."""
-    result = steady.branch_from_threshold(Params(), "hairpin", delta_max, model)
+def rotation_figure(result: steady.BranchResult, simulated: dict[str, np.ndarray] | None = None) -> Figure:
+    """Fig. 2(j): the hairpin branch ``result`` from delta_c (subcritical, through its fold) and the
+    straight rod (rotation rate 0, stable below delta_c): the jump at delta_c. The title names the
+    threshold of the model drawn and that of the slow manifold (:func:`shapeflow.solve.stability.delta_threshold`)."""
     delta_c = result.shapes[0].p
-    fig = Figure(figsize=(5.5, 4.0))
-    ax = fig.subplots()
+    fig = new_figure()
+    ax = fig.add_subplot()
     plot_branch(ax, result, "rotation_rate", simulated, label="hairpin branch")
     low = min(result.p.min(), delta_c) - 0.5
     ax.plot([low, delta_c], [0.0, 0.0], color="C1", lw=1.8, label="straight rod")
-    ax.plot([delta_c, delta_max], [0.0, 0.0], color="C1", lw=1.2, ls="--")
+    ax.plot([delta_c, result.p.max()], [0.0, 0.0], color="C1", lw=1.2, ls="--")
     jump = np.interp(delta_c, *_upper(result))
     ax.annotate("", (delta_c, jump), (delta_c, 0.0), arrowprops={"arrowstyle": "->", "color": "C3"})
-    ax.set_title(rf"hairpin rotation rate ({model} model), jump at $\delta_c$ = {delta_c:.4f}")
-    ax.legend(fontsize=8, title="solid: stable, dashed: unstable", title_fontsize=7)
-    return _save(fig, path)
+    model = result.shapes[0].model
+    ax.set_title(
+        f"hairpin rotation rate ({model} model): jump at\n"
+        rf"$\delta_c$ = {delta_c:.5f} ({model} model), {stability.delta_threshold():.5f} (slow manifold)"
+    )
+    ax.legend(fontsize=7, title="solid: stable, dashed: unstable", title_fontsize=7)
+    return fig
 
 
 def _upper(result: steady.BranchResult) -> tuple[np.ndarray, np.ndarray]:
@@ -117,12 +106,12 @@ def _mode(mu: complex, nu: complex) -> tuple[np.ndarray, np.ndarray]:
     return u, Pi / Pi[np.argmax(np.abs(Pi))]
 
 
-def mode_shapes_figure(path: Path, amplitude: float = 2.0 * np.pi) -> Path:
+def mode_shapes_figure(amplitude: float = 2.0 * np.pi) -> Figure:
     """SM Figs. S1 and S3: the critical curvature profiles at the thresholds of the straight rod
     and the shapes they bend into (max curvature ``amplitude``). Top: alpha only, the U-modes
     (even, alpha = 4 pi^2 n^2) and S-modes (odd, sqrt(alpha)/2 = tan(sqrt(alpha)/2)), n = 1, 2;
     bottom: delta only, the first two roots of delta/2 = tan(delta/2) (= sqrt(alpha_S,n))."""
-    fig = Figure(figsize=(11.0, 6.5))
+    fig = new_figure((11.0, 6.5))
     axes = fig.subplots(2, 4)
     alpha_modes = [(rf"U$_{n}$", stability.alpha_threshold(n, "even")) for n in (1, 2)]
     alpha_modes += [(rf"S$_{n}$", stability.alpha_threshold(n, "odd")) for n in (1, 2)]
@@ -147,33 +136,13 @@ def mode_shapes_figure(path: Path, amplitude: float = 2.0 * np.pi) -> Path:
         ax_pair[1].plot(r[:, 0], r[:, 2], label="x-z")
         ax_pair[1].set(aspect="equal", title="shape (projections)")
         ax_pair[1].legend(fontsize=7)
-    fig.tight_layout()
-    return _save(fig, path)
+    return fig
 
 
-def branch_figure(path: Path, result: steady.BranchResult, shape: str, simulated: dict[str, np.ndarray] | None = None) -> Path:
+def branch_figure(result: steady.BranchResult, shape: str, simulated: dict[str, np.ndarray] | None = None) -> Figure:
     """A traced branch (speed for the U, rotation rate for the hairpin) with simulated points."""
-    fig = Figure(figsize=(5.5, 4.0))
-    ax = fig.subplots()
+    fig = new_figure()
+    ax = fig.add_subplot()
     plot_branch(ax, result, QUANTITY[shape], simulated)
     ax.set_title(f"{shape} branch ({result.shapes[0].model} model): {result.end}", fontsize=8)
-    return _save(fig, path)
-
-
-def _save(fig: Figure, path: Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
-    return path
-
-
-def steady_figures(outdir: Path, model: str = "full", sim_points: int = 6) -> list[Path]:
-    """Figs. 2(f), 2(j), S1/S3 into ``outdir``, with ``sim_points`` simulations over each branch."""
-    outdir = Path(outdir)
-    sims_u = simulated_points(Params(), "alpha", np.linspace(45.0, 100.0, sim_points)) if sim_points else None
-    sims_h = simulated_points(Params(), "delta", np.linspace(7.5, 11.0, sim_points)) if sim_points else None
-    return [
-        speed_figure(outdir / "fig2f_u_speed.png", model, simulated=sims_u),
-        rotation_figure(outdir / "fig2j_hairpin_rotation.png", model, simulated=sims_h),
-        mode_shapes_figure(outdir / "figS1_S3_mode_shapes.png"),
-    ]
+    return fig
