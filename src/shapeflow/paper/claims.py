@@ -136,7 +136,6 @@ CLAIMS: list[Claim] = [
         C_FORMULA,
         _speed_constant,
         rtol=1e-6,
-        requires=("shapeflow.solve.weakly_nonlinear",),
     ),
     Claim(
         "C, value the SM quotes",
@@ -145,7 +144,6 @@ CLAIMS: list[Claim] = [
         14.676,
         _speed_constant,
         discrepancy=C_SLIP,
-        requires=("shapeflow.solve.weakly_nonlinear",),
     ),
     Claim(
         "C, value the main text quotes",
@@ -154,7 +152,6 @@ CLAIMS: list[Claim] = [
         14.7,
         _speed_constant,
         discrepancy=C_SLIP,
-        requires=("shapeflow.solve.weakly_nonlinear",),
     ),
     *(
         Claim(
@@ -164,7 +161,6 @@ CLAIMS: list[Claim] = [
             C_FORMULA,
             _speed_constant_fit(model),
             rtol=1e-3,
-            requires=("shapeflow.solve.steady:trace_from_threshold",),
         )
         for model in ("filament", "full")
     ),
@@ -208,7 +204,6 @@ CLAIMS: list[Claim] = [
         "straight (alpha < alpha_c)",
         "straight",
         _paper_class("straight"),
-        requires=("shapeflow.analysis.attractors:paper_classification",),
     ),
     Claim(
         "class of the alpha = 50 run",
@@ -216,7 +211,6 @@ CLAIMS: list[Claim] = [
         "fixed point (U-shape)",
         "fixed_point",
         _paper_class("u-shape"),
-        requires=("shapeflow.analysis.attractors:paper_classification",),
     ),
     Claim(
         "class of the alpha = 100, beta = 5 run",
@@ -224,7 +218,6 @@ CLAIMS: list[Claim] = [
         "limit cycle",
         "limit_cycle",
         _paper_class("limit-cycle"),
-        requires=("shapeflow.analysis.attractors:paper_classification",),
     ),
     Claim(
         "limit-cycle period of Pi2, Pi3 [T]",
@@ -233,7 +226,6 @@ CLAIMS: list[Claim] = [
         None,
         cycle_period,
         relation="info",
-        requires=("shapeflow.analysis.attractors:classify",),
     ),
     Claim(
         "limit-cycle period of the shape (modulo rotation about e1) [T]",
@@ -242,7 +234,6 @@ CLAIMS: list[Claim] = [
         None,
         lambda c: importlib.import_module("shapeflow.analysis.attractors").classify(c.run("limit-cycle")).period.period,
         relation="info",
-        requires=("shapeflow.analysis.attractors:classify",),
     ),
     Claim(
         "hairpin rotation rate at delta = 10 [1/T]",

@@ -18,7 +18,7 @@ from scipy.optimize import brentq
 from shapeflow.model.params import Params
 from shapeflow.paper.runs import CHAOS_SPAN, FRAMES_PER_TURN, Context, branch_simulations, cycle_period, phase_store, simulated_points
 from shapeflow.viz import animate, plot, viewer
-from shapeflow.viz.style import save_figure
+from shapeflow.viz.style import PANEL_SIZE, save_figure
 
 
 def _phase_figure(rule: str) -> Callable[[Context, Path], Path]:
@@ -149,7 +149,7 @@ def _external(write: Callable[[Context, Path], Path]) -> Callable[[Context, str]
 
 
 def _of_run(
-    run: str, draw_axes: Callable, projection: str | None = None, size=(4.5, 3.2), **kwargs
+    run: str, draw_axes: Callable, projection: str | None = None, size=PANEL_SIZE, **kwargs
 ) -> Callable[[Context, str], list[Path]]:
     """A panel drawing one axes-level plot function of :mod:`shapeflow.viz.plot` for a named run."""
 
@@ -161,7 +161,7 @@ def _of_run(
     return _figure(make)
 
 
-def _stability(draw_axes: Callable[..., None], n_axes: int = 1, size=(4.5, 3.4)) -> Callable[[Context, str], list[Path]]:
+def _stability(draw_axes: Callable[..., None], n_axes: int = 1, size=PANEL_SIZE) -> Callable[[Context, str], list[Path]]:
     def make(ctx: Context) -> object:
         fig = plot.new_figure(size)
         draw_axes(*fig.subplots(1, n_axes, squeeze=False)[0])
@@ -229,14 +229,12 @@ PANELS: list[Panel] = [
         "Fig. 2(e)",
         "Leading eigenvalues of the linearisation against alpha.",
         _stability(_stability_plot("plot_spectrum_vs_alpha")),
-        ("shapeflow.viz.stability_plots",),
     ),
     Panel(
         "fig2f_speed_alpha",
         "Fig. 2(f)",
         "U-shape speed: the steady branch (full model; solid stable), simulations, the weakly nonlinear law.",
         _figure(_speed_figure),
-        ("shapeflow.viz.steady_plots:speed_figure",),
     ),
     Panel("fig2g_hairpin_kymograph", "Fig. 2(g)", "Curvature kymograph, delta = 10.", _of_run("hairpin", plot.kymograph)),
     Panel(
@@ -250,14 +248,12 @@ PANELS: list[Panel] = [
         "Fig. 2(i)",
         "Leading eigenvalues of the linearisation against delta.",
         _stability(_stability_plot("plot_spectrum_vs_delta")),
-        ("shapeflow.viz.stability_plots",),
     ),
     Panel(
         "fig2j_rotation_delta",
         "Fig. 2(j)",
         "Hairpin rotation rate: the steady branch through its fold (the jump at delta_c) and simulations.",
         _figure(_rotation_figure),
-        ("shapeflow.viz.steady_plots:rotation_figure",),
     ),
     Panel(
         "fig3a_limit-cycle_midpoint",
@@ -276,49 +272,42 @@ PANELS: list[Panel] = [
         "Fig. 3(c)",
         "Dominant Pi2 PCA modes.",
         _of_run("limit-cycle", plot.pca_modes),
-        ("shapeflow.analysis.attractors:pca",),
     ),
     Panel(
         "fig3d_leading_pair_beta5",
         "Fig. 3(d)",
         "Real and imaginary parts of the two leading eigenvalues at beta = 5.",
         _stability(_stability_plot("plot_leading_pair"), 2, (8.0, 3.4)),
-        ("shapeflow.viz.stability_plots",),
     ),
     Panel(
         "fig3e_limit-cycle_snapshots",
         "Fig. 3(e)",
         "Snapshots over one limit cycle.",
         _figure(lambda ctx: plot.cycle_snapshots(ctx.run("limit-cycle"), period=cycle_period(ctx))),
-        ("shapeflow.analysis.attractors:classify",),
     ),
     Panel(
         "fig3f_limit-cycle_pca_projection",
         "Fig. 3(f)",
         "Pi2 dynamics on the two dominant PCA modes.",
         _of_run("limit-cycle", plot.pca_projection, size=(4.2, 3.6)),
-        ("shapeflow.analysis.attractors:pca",),
     ),
     Panel(
         "fig3g_boundaries",
         "Fig. 3(g) lines",
         "Linear stability boundaries and the exceptional point.",
         _stability(_boundaries_only, size=(6.0, 4.5)),
-        ("shapeflow.viz.stability_plots",),
     ),
     Panel(
         "fig3g_phase_diagram",
         "Fig. 3(g)",
         "Phase diagram of the polar achiral rod: simulations to t = 0.5 classified by the SM rule, with the linear boundaries.",
         _external(_phase_figure("paper")),
-        ("shapeflow.sweep.driver:run_sweep", "shapeflow.viz.phase_plots:phase_diagram_figure"),
     ),
     Panel(
         "fig3g_phase_diagram_invariants",
         "Fig. 3(g) (shape invariants)",
         "The same sweep classified by shape invariants (shapeflow.analysis.attractors.classify).",
         _external(_phase_figure("invariant")),
-        ("shapeflow.sweep.driver:run_sweep", "shapeflow.viz.phase_plots:phase_diagram_figure"),
     ),
     Panel(
         "fig4a_chaos_midpoint",
@@ -338,7 +327,6 @@ PANELS: list[Panel] = [
         "Fig. 4(d)",
         "Chaotic attractor on the three dominant PCA modes.",
         _of_run("chaos", plot.pca_projection, "3d", (4.8, 4.2), k=3),
-        ("shapeflow.analysis.attractors:pca",),
     ),
     Panel("fig4e_chaos_snapshots", "Fig. 4(e1-e4)", "Snapshots of the chaotic rod.", _figure(_snapshots_4e)),
     Panel(
@@ -346,7 +334,6 @@ PANELS: list[Panel] = [
         "Fig. S1, Fig. S3",
         "Critical curvature profiles and shapes at the thresholds: U- and S-modes in alpha (S1), the first two in delta (S3).",
         _figure(_mode_shapes_figure),
-        ("shapeflow.viz.steady_plots:mode_shapes_figure",),
     ),
     Panel("figS2_tan_roots", "Fig. S2", "Roots of xi/2 = tan(xi/2).", _figure(_fig_s2)),
     Panel(
@@ -362,7 +349,6 @@ PANELS: list[Panel] = [
         "Movie 2",
         "Limit cycle: three periods of the gait.",
         _movie("limit-cycle-window"),
-        ("shapeflow.analysis.attractors:classify",),
         kind="movie",
     ),
     Panel("movie3_chaos", "Movie 3", "Chaos: the end of the chaotic run.", _movie("chaos-window"), kind="movie"),
@@ -373,7 +359,6 @@ PANELS: list[Panel] = [
         "Movie 2 (interactive)",
         "Interactive 3D viewer: limit cycle.",
         _viewer("limit-cycle-window"),
-        ("shapeflow.analysis.attractors:classify",),
         kind="viewer",
     ),
     Panel("viewer_chaos", "Movie 3 (interactive)", "Interactive 3D viewer: chaos.", _viewer("chaos-window"), kind="viewer"),

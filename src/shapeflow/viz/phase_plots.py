@@ -49,8 +49,15 @@ def _symbol(name: str) -> str:
     return r"$\epsilon$" if name == "eps" else rf"$\{name}$"
 
 
+def cell_edges(values: np.ndarray) -> np.ndarray:
+    """Edges (m+1,) of the cells of sorted points (m,): halfway between neighbours, and the outer
+    points themselves, so that no cell reaches beyond the computed points."""
+    return np.concatenate([values[:1], 0.5 * (values[1:] + values[:-1]), values[-1:]])
+
+
 def plot_phase_diagram(ax: Axes, view: xr.Dataset, x: str = "alpha", y: str = "beta") -> None:
-    """Points of the (x, y) plane as cells coloured by class (a full grid as a mesh, else squares)."""
+    """Points of the (x, y) plane as cells coloured by class (a full grid as a mesh of
+    :func:`cell_edges`, kept to the computed points, else squares)."""
     plane_axes(view, x, y)
     codes = np.array([LABELS.index(c) for c in view["classification"].values])
     xs, ys = view[x].values, view[y].values
@@ -59,7 +66,8 @@ def plot_phase_diagram(ax: Axes, view: xr.Dataset, x: str = "alpha", y: str = "b
     if ux.size * uy.size == codes.size and ux.size > 1 and uy.size > 1:
         grid = np.full((uy.size, ux.size), np.nan)
         grid[np.searchsorted(uy, ys), np.searchsorted(ux, xs)] = codes
-        ax.pcolormesh(ux, uy, grid, cmap=cmap, vmin=-0.5, vmax=len(LABELS) - 0.5, shading="nearest")
+        ax.pcolormesh(cell_edges(ux), cell_edges(uy), grid, cmap=cmap, vmin=-0.5, vmax=len(LABELS) - 0.5)
+        ax.set(xlim=(ux[0], ux[-1]), ylim=(uy[0], uy[-1]))
     else:
         ax.scatter(xs, ys, c=codes, cmap=cmap, vmin=-0.5, vmax=len(LABELS) - 0.5, marker="s", s=60, edgecolors="0.4")
     present = [i for i, label in enumerate(LABELS) if np.any(codes == i)]

@@ -22,11 +22,11 @@ import xarray as xr
 from matplotlib.axes import Axes
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
-from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
 from shapeflow.analysis import attractors, reconstruct
 from shapeflow.model.params import ParameterError
-from shapeflow.viz.style import new_figure, save_figure, style
+from shapeflow.viz.style import PANEL_SIZE, new_figure, save_figure, style
 
 #: Colour map of the scalar curvature, in every figure, movie and the viewer.
 CMAP = "viridis"
@@ -37,6 +37,9 @@ TUBE_SIDES = 16
 
 #: Default length of centre-of-mass path covered by the snapshots of :func:`rod_snapshots` [L].
 SNAPSHOT_SPAN = 3.0
+
+#: Zoom of the axis-free 3D panels of :func:`snapshot_row` (1: matplotlib's default margins).
+SNAPSHOT_ZOOM = 1.4
 
 def _axes(ax: Axes | None, projection: str | None = None) -> Axes:
     if ax is not None:
@@ -102,7 +105,7 @@ def midpoint_traces(ds: xr.Dataset, ax: Axes | None = None) -> Axes:
     ax.plot(ds["t"], mid["Pi"].sel(component=2), label=r"$\Pi_2$")
     ax.plot(ds["t"], mid["Pi"].sel(component=3), label=r"$\Pi_3$")
     ax.set(xlabel="t [T]", ylabel=r"midpoint curvature [1/L]", title=run_label(ds))
-    ax.legend(loc="upper right")
+    ax.legend(loc="best")
     return ax
 
 
@@ -158,8 +161,8 @@ def pca_modes(ds: xr.Dataset, ax: Axes | None = None, k: int = 3, components: tu
 
 
 def pca_projection(ds: xr.Dataset, ax: Axes | None = None, k: int = 2, components: tuple[int, ...] = (2,)) -> Axes:
-    """The trajectory projected on the k = 2 (a line, coloured by time; paper Fig. 3f) or k = 3
-    (a scatter in 3D axes; paper Fig. 4d) leading PCA modes of Pi_components."""
+    """The trajectory projected on the k = 2 (paper Fig. 3f) or k = 3 (3D axes; paper Fig. 4d)
+    leading PCA modes of Pi_components, drawn as a line coloured by time."""
     if k not in (2, 3):
         raise ParameterError(f"k={k}: the projection is drawn on 2 or 3 modes")
     ax = _axes(ax, "3d" if k == 3 else None)
@@ -174,9 +177,13 @@ def pca_projection(ds: xr.Dataset, ax: Axes | None = None, k: int = 2, component
         ax.autoscale_view()
         ax.set(xlabel=labels[0], ylabel=labels[1])
     else:
-        art = ax.scatter(*a.T, c=t, cmap="plasma", norm=norm, s=2, depthshade=False)
+        art = Line3DCollection(np.stack([a[:-1, :3], a[1:, :3]], axis=1), cmap="plasma", norm=norm, linewidths=0.7)
+        art.set_array(t[:-1])
+        ax.add_collection3d(art)
+        ax.set(xlim=_padded(a[:, 0]), ylim=_padded(a[:, 1]), zlim=_padded(a[:, 2]))
         ax.set(xlabel=labels[0], ylabel=labels[1], zlabel=labels[2])
-    ax.figure.colorbar(art, ax=ax, label="t [T]", shrink=0.7)
+        ax.set_box_aspect(None, zoom=0.85)  # room for the z label inside the canvas
+    ax.figure.colorbar(art, ax=ax, label="t [T]", shrink=0.7, pad=0.12 if k == 3 else 0.05)
     ax.set_title(f"{run_label(ds)}: {_pi_label(components)} on {k} PCA modes")
     return ax
 
@@ -184,6 +191,13 @@ def pca_projection(ds: xr.Dataset, ax: Axes | None = None, k: int = 2, component
 # ----------------------------------------------------------------------------
 # The rod in space
 # ----------------------------------------------------------------------------
+
+
+def _padded(x: np.ndarray, pad: float = 0.05) -> tuple[float, float]:
+    """Axis limits holding x with a margin of ``pad`` of its range."""
+    lo, hi = float(np.min(x)), float(np.max(x))
+    margin = pad * (hi - lo) or 1.0
+    return lo - margin, hi + margin
 
 
 def frame_rotation(ds: xr.Dataset) -> float:
@@ -307,15 +321,17 @@ def snapshot_row(
     label = label or (lambda time: f"t = {time:.4g} T")
     com = reconstruct.centre_of_mass(ds).values
     rel = ds["r"].values[indices] - com[indices, None]
-    half = bounding_cube(rel, pad=0.05)[1]
+    half = bounding_cube(rel, pad=TUBE_RADIUS)[1]
     norm = curvature_norm(ds)
     axes = [fig.add_subplot(1, indices.size, j + 1, projection="3d") for j in range(indices.size)]
-    X, Y = np.meshgrid([-half, half], [-half, half])
+    lo, hi = rel[..., :2].min(axis=(0, 1)), rel[..., :2].max(axis=(0, 1))
+    X, Y = np.meshgrid([lo[0], hi[0]], [lo[1], hi[1]])  # the guide plane: the rods' footprint
     for ax, k, shape in zip(axes, indices, rel):
         ax.plot_surface(X, Y, np.full_like(X, -half), color="0.85", alpha=0.5, shade=False)
         _, e2, e3 = rod_arrays(ds, int(k))
         draw_rod(ax, shape, e2, e3, ds["kappa"].values[k], norm)
         set_cube(ax, np.zeros(3), half)
+        ax.set_box_aspect((1.0, 1.0, 1.0), zoom=SNAPSHOT_ZOOM)
         ax.set_axis_off()
         ax.set_title(label(t[k]), fontsize=8)
     fig.colorbar(mpl.cm.ScalarMappable(norm, CMAP), ax=axes, label=r"$\kappa$ [1/L]", shrink=0.6)
@@ -352,6 +368,7 @@ def cycle_snapshots(ds: xr.Dataset, fig: Figure | None = None, n: int = 6, perio
 def overview_figure(ds: xr.Dataset, fig: Figure | None = None) -> Figure:
     """Kymograph, curvature profiles and midpoint traces side by side."""
     fig = fig if fig is not None else new_figure((13.5, 3.6))
+    fig.get_layout_engine().set(wspace=0.06)  # the colour bar's and the legend's labels clear of the next panel
     axes = fig.subplots(1, 3)
     kymograph(ds, axes[0])
     curvature_profiles(ds, axes[1])
@@ -378,11 +395,11 @@ def _in_axes(plot: Callable[..., Axes], projection: str | None = None, **kwargs)
 
 
 KINDS: dict[str, Kind] = {
-    "kymograph": Kind(_in_axes(kymograph), (4.5, 3.2), "curvature kymograph kappa(u, t)"),
-    "profiles": Kind(_in_axes(curvature_profiles), (4.5, 3.2), "curvature profiles kappa(u) over time"),
-    "midpoint": Kind(_in_axes(midpoint_traces), (4.5, 3.2), "midpoint Pi2, Pi3 against t"),
+    "kymograph": Kind(_in_axes(kymograph), PANEL_SIZE, "curvature kymograph kappa(u, t)"),
+    "profiles": Kind(_in_axes(curvature_profiles), PANEL_SIZE, "curvature profiles kappa(u) over time"),
+    "midpoint": Kind(_in_axes(midpoint_traces), PANEL_SIZE, "midpoint Pi2, Pi3 against t"),
     "midpoint-plane": Kind(_in_axes(midpoint_plane), (4.0, 3.6), "midpoint path in the (Pi2, Pi3) plane"),
-    "pca-modes": Kind(_in_axes(pca_modes), (4.5, 3.2), "the 3 leading PCA modes of Pi2"),
+    "pca-modes": Kind(_in_axes(pca_modes), PANEL_SIZE, "the 3 leading PCA modes of Pi2"),
     "pca-2d": Kind(_in_axes(pca_projection, k=2), (4.2, 3.6), "trajectory on the 2 leading PCA modes"),
     "pca-3d": Kind(_in_axes(pca_projection, "3d", k=3), (4.8, 4.2), "trajectory on the 3 leading PCA modes"),
     "rod-3d": Kind(_in_axes(rod_snapshots, "3d"), (5.0, 4.6), "3D snapshots of the rod with its centre-of-mass path"),

@@ -15,7 +15,7 @@ from matplotlib.figure import Figure
 
 from shapeflow.analysis.reconstruct import integrate_phi
 from shapeflow.solve import stability, steady, weakly_nonlinear
-from shapeflow.viz.style import new_figure
+from shapeflow.viz.style import new_figure, styled
 
 #: Observable plotted for each shape's branch.
 QUANTITY = {"u": "speed", "hairpin": "rotation_rate"}
@@ -43,6 +43,7 @@ def plot_branch(ax: Axes, result: steady.BranchResult, quantity: str, simulated:
     ax.legend(fontsize=8)
 
 
+@styled
 def speed_figure(result: steady.BranchResult, simulated: dict[str, np.ndarray] | None = None) -> Figure:
     """Fig. 2(f): the U-shape's speed on its branch ``result`` (from alpha_c, with stability), with
     the weakly nonlinear law v = C sqrt(alpha - alpha_c), the exact v = 2 alpha sin(kappa_bar / 2)
@@ -60,6 +61,7 @@ def speed_figure(result: steady.BranchResult, simulated: dict[str, np.ndarray] |
     return fig
 
 
+@styled
 def rotation_figure(result: steady.BranchResult, simulated: dict[str, np.ndarray] | None = None) -> Figure:
     """Fig. 2(j): the hairpin branch ``result`` from delta_c (subcritical, through its fold) and the
     straight rod (rotation rate 0, stable below delta_c): the jump at delta_c. The title names the
@@ -75,7 +77,7 @@ def rotation_figure(result: steady.BranchResult, simulated: dict[str, np.ndarray
     ax.annotate("", (delta_c, jump), (delta_c, 0.0), arrowprops={"arrowstyle": "->", "color": "C3"})
     model = result.shapes[0].model
     ax.set_title(
-        f"hairpin rotation rate ({model} model): jump at\n"
+        f"hairpin rotation rate, jump at the threshold\n"
         rf"$\delta_c$ = {delta_c:.5f} ({model} model), {stability.delta_threshold():.5f} (slow manifold)"
     )
     ax.legend(fontsize=7, title="solid: stable, dashed: unstable", title_fontsize=7)
@@ -106,6 +108,7 @@ def _mode(mu: complex, nu: complex) -> tuple[np.ndarray, np.ndarray]:
     return u, Pi / Pi[np.argmax(np.abs(Pi))]
 
 
+@styled
 def mode_shapes_figure(amplitude: float = 2.0 * np.pi) -> Figure:
     """SM Figs. S1 and S3: the critical curvature profiles at the thresholds of the straight rod
     and the shapes they bend into (max curvature ``amplitude``). Top: alpha only, the U-modes
@@ -139,6 +142,7 @@ def mode_shapes_figure(amplitude: float = 2.0 * np.pi) -> Figure:
     return fig
 
 
+@styled
 def branch_figure(result: steady.BranchResult, shape: str, simulated: dict[str, np.ndarray] | None = None) -> Figure:
     """A traced branch (speed for the U, rotation rate for the hairpin) with simulated points."""
     fig = new_figure()

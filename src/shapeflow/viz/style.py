@@ -4,6 +4,8 @@
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from pathlib import Path
 
 import matplotlib as mpl
@@ -37,6 +39,17 @@ PANEL_SIZE = (4.5, 3.4)
 def style():
     """Context manager: draw in :data:`STYLE` (text sizes are read when artists are made)."""
     return mpl.rc_context(STYLE)
+
+
+def styled(draw: Callable[..., Figure]) -> Callable[..., Figure]:
+    """Decorator: a function that makes a Figure, run in :data:`STYLE` (whoever calls it)."""
+
+    @functools.wraps(draw)
+    def wrapper(*args, **kwargs) -> Figure:
+        with style():
+            return draw(*args, **kwargs)
+
+    return wrapper
 
 
 def new_figure(figsize: tuple[float, float] = PANEL_SIZE) -> Figure:
