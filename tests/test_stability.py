@@ -457,8 +457,7 @@ def test_cli_as_a_sub_command_group():
 def test_cli_through_the_main_app():
     from shapeflow.cli import main as cli
 
-    if "stability" not in {group.name for group in cli.app.registered_groups}:
-        pytest.skip("shapeflow.cli.main does not register the stability commands yet")
+    assert "stability" in {group.name for group in cli.app.registered_groups}
     _spectrum_via(cli.app)
 
 

@@ -337,8 +337,7 @@ def test_cli_is_wired_into_the_main_app():
     from shapeflow.cli.main import app
 
     names = {c.name for c in app.registered_commands} | {g.name for g in app.registered_groups}
-    if "continue" not in names:
-        pytest.skip("cli_steady.register(app) is not called from shapeflow.cli.main yet")
+    assert "continue" in names
     assert "steady" in names
 
 

@@ -2,17 +2,8 @@
 discretised, with its exact Jacobian.
 
 The physics (constitutive laws, active densities, balance and compatibility laws) is in
-:mod:`shapeflow.model.physics`, the only place with it; this module discretises it. With
-D = d/du + Pi x and e1 = (1, 0, 0):
-
-    F = kT (h - e1),  M = kR Pi                        (linear elasticity)
-    f = e1 x (alpha Pi + eps Pi x e1)                   (active force density)
-    m = e1 x (delta Pi + beta Pi x e1)                  (active torque density)
-    gT v     = D F + f                                  (force balance)
-    gR Omega = D M + h x F + m                          (torque balance)
-    dh/dt  = D v + h x Omega,   dPi/dt = D Omega        (compatibility)
-
-with h = e1, Pi = 0 at u = 0 and u = L (stress-free ends). All vectors are
+:mod:`shapeflow.model.physics`, the only place with it (its docstring lists the equations); this
+module discretises it, with h = e1, Pi = 0 at u = 0 and u = L (stress-free ends). All vectors are
 frame components. Discretisation (second order, conservative): F, M, f, m on
 the nodes; v, Omega on the cell midpoints from centred differences and
 midpoint averages; dh/dt, dPi/dt on the interior nodes from centred
