@@ -7,7 +7,10 @@ partial result is written, flagged), 130/143 interrupted by SIGINT/SIGTERM.
 from __future__ import annotations
 
 import functools
+import os
+import tempfile
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar
 
 import typer
@@ -37,3 +40,43 @@ def refuse_bad_input(command: F) -> F:
             fail(str(exc))
 
     return wrapper  # type: ignore[return-value]
+
+
+def check_output(path: Path, overwrite: bool = False, option: str = "--out", own: Path | None = None) -> Path:
+    """Refuse a destination file before any work (ParameterError, exit 2): a directory, a folder
+    that does not exist or cannot be written (probed by creating a file there), or an existing
+    file or symlink without ``overwrite`` (``own``, the file a command rewrites, is allowed)."""
+    from shapeflow.model.params import ParameterError
+
+    path = Path(path)
+    if path.is_dir():
+        raise ParameterError(f"{option} {path}: is a directory; give a file name")
+    folder = path.parent
+    if not folder.is_dir():
+        raise ParameterError(f"{option} {path}: the folder {folder} does not exist (create it first)")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".shapeflow-probe.", dir=folder)
+    except OSError as exc:
+        raise ParameterError(f"{option} {path}: the folder {folder} is not writable ({exc.strerror})") from None
+    os.close(fd)
+    os.unlink(probe)
+    exists = path.exists() or path.is_symlink()
+    if exists and not overwrite and not (own is not None and path.resolve() == Path(own).resolve()):
+        raise ParameterError(f"{option} {path}: the file exists; give --overwrite to replace it")
+    return path
+
+
+def check_output_folder(path: Path, option: str = "--out") -> Path:
+    """Refuse an output folder that is a file, or whose parent does not exist (exit 2)."""
+    from shapeflow.model.params import ParameterError
+
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ParameterError(f"{option} {path}: is a file, not a folder")
+    if not path.exists() and not path.parent.is_dir():
+        raise ParameterError(f"{option} {path}: the folder {path.parent} does not exist (create it first)")
+    return path
+
+
+#: The ``--overwrite`` option of every command writing a file.
+OVERWRITE_HELP = "Replace an existing output file (without it an existing file is refused)."

@@ -18,17 +18,22 @@ from shapeflow.cli import stability as cli_stability
 from shapeflow.cli import steady as cli_steady
 from shapeflow.cli import sweep as cli_sweep
 from shapeflow.cli import viz as cli_viz
-from shapeflow.cli import reconstruct as cli_reconstruct
-from shapeflow.cli import stability as cli_stability
-from shapeflow.cli import steady as cli_steady
-from shapeflow.cli import sweep as cli_sweep
-from shapeflow.cli import viz as cli_viz
-from shapeflow.cli.common import EXIT_SOLVER, fail, refuse_bad_input
+from shapeflow.cli.common import EXIT_SOLVER, OVERWRITE_HELP, check_output, fail, refuse_bad_input
 from shapeflow.model.params import PRESETS, ParameterError
+
+#: Sign conventions of the activities (DESIGN section 1): either sign is physical.
+SIGNS = {
+    "alpha": "f = e1 x (alpha Pi + ...); negative values are physical (the opposite force) and accepted",
+    "beta": "m = ... + beta e1 x (Pi x e1); negative values are physical (the opposite polarity) and accepted",
+    "delta": "m = e1 x (delta Pi + ...); negative values are physical (the opposite handedness) and accepted",
+    "eps": "f = ... + eps e1 x (Pi x e1); negative values are physical (the opposite handedness) and accepted",
+}
+NUMBER_OR_EXPRESSION = "A number or an expression in u [L], t [T]."
 
 app = typer.Typer(
     help="Shape-space dynamics of nonreciprocal active rods.",
     no_args_is_help=True,
+    rich_markup_mode=None,  # help texts are plain: units in [brackets] are shown, not read as markup
     pretty_exceptions_enable=False,
     add_completion=False,
 )
@@ -80,8 +85,19 @@ def _progress_bar(t_end: float, quiet: bool):
     return bar()
 
 
-def _split_activities(activities: dict[str, str | None], profile: list[str]) -> tuple[dict[str, float], dict[str, str]]:
-    """Numbers become parameters, anything else an expression profile; NAME=EXPR adds profiles."""
+def _expression(option: str, text: str):
+    """``text`` parsed as an expression; a bad one is refused naming ``option`` (exit 2)."""
+    from shapeflow.model.coefficients import Expression, ExpressionError
+
+    try:
+        return Expression.parse(text)
+    except ExpressionError as exc:
+        raise ParameterError(f"{option}: {exc}") from None
+
+
+def _split_activities(activities: dict[str, str | None], profile: list[str]) -> tuple[dict[str, float], dict[str, object]]:
+    """Numbers become parameters, anything else an expression profile; NAME=EXPR adds profiles.
+    Expressions are parsed here (errors name the option); a field given twice is refused."""
     numbers, profiles = {}, {}
     for name, text in activities.items():
         if text is None:
@@ -89,13 +105,34 @@ def _split_activities(activities: dict[str, str | None], profile: list[str]) -> 
         try:
             numbers[name] = float(text)
         except ValueError:
-            profiles[name] = text
+            profiles[name] = _expression(f"--{name}", text)
     for item in profile:
         name, sep, text = item.partition("=")
+        name = name.strip()
         if not sep or not text.strip():
             raise ParameterError(f"--profile {item!r}: expected NAME=EXPR, e.g. alpha='50 + 20*sin(2*pi*t/0.1)'")
-        profiles[name.strip()] = text
+        if name in numbers or name in profiles:
+            given = f"--{name}" if name in activities and activities[name] is not None else f"--profile {name}=..."
+            raise ParameterError(f"{given} and --profile {name}=...: both set {name}; give one of them")
+        profiles[name] = _expression(f"--profile {name}", text)
     return numbers, profiles
+
+
+#: Options of ``run`` that the run file fixes: refused with --resume (by name).
+FIXED_BY_THE_FILE = (
+    "preset", "alpha", "beta", "delta", "eps", "profile", "n", "spacing", "rtol", "atol", "method",
+    "n_out", "dt_out", "ic", "seed", "max_steps",
+)  # fmt: skip
+
+
+def _given(ctx: typer.Context, names: tuple[str, ...]) -> list[str]:
+    """The options among ``names`` given on the command line (not left at their defaults)."""
+    sources = {name: ctx.get_parameter_source(name) for name in names}
+    return [name for name, source in sources.items() if source is not None and source.name != "DEFAULT"]
+
+
+#: Most output intervals of a run (as :func:`shapeflow.integrate.output_times`).
+MAX_OUTPUTS = 10_000_000
 
 
 class StopOnSignal:
@@ -124,30 +161,33 @@ class StopOnSignal:
 @app.command()
 @refuse_bad_input
 def run(
+    ctx: typer.Context,
     preset: Annotated[Optional[str], typer.Option(help=f"Paper regime: {', '.join(PRESETS)}.")] = None,
-    alpha: Annotated[Optional[str], typer.Option(help="Active force alpha [kR_perp/L^2]: a number or an expression in u, t.")] = None,
-    beta: Annotated[Optional[str], typer.Option(help="Polar active torque beta [kR_perp/L]: a number or an expression in u, t.")] = None,
-    delta: Annotated[Optional[str], typer.Option(help="Chiral active torque delta [kR_perp/L]: a number or an expression in u, t.")] = None,
-    eps: Annotated[Optional[str], typer.Option(help="Odd active force eps [kR_perp/L^2]: a number or an expression in u, t.")] = None,
+    alpha: Annotated[Optional[str], typer.Option(help=f"Apolar active force alpha [kR_perp/L^2]; {SIGNS['alpha']}. {NUMBER_OR_EXPRESSION}")] = None,
+    beta: Annotated[Optional[str], typer.Option(help=f"Polar active torque beta [kR_perp/L]; {SIGNS['beta']}. {NUMBER_OR_EXPRESSION}")] = None,
+    delta: Annotated[Optional[str], typer.Option(help=f"Chiral active torque delta [kR_perp/L]; {SIGNS['delta']}. {NUMBER_OR_EXPRESSION}")] = None,
+    eps: Annotated[Optional[str], typer.Option(help=f"Odd (polar chiral) active force eps [kR_perp/L^2]; {SIGNS['eps']}. {NUMBER_OR_EXPRESSION}")] = None,
     n: Annotated[int, typer.Option(help="Grid intervals N.")] = 100,
     spacing: Annotated[str, typer.Option(help="Grid spacing: uniform or clustered.")] = "uniform",
     rtol: Annotated[float, typer.Option(help="Relative tolerance.")] = 1e-6,
     atol: Annotated[float, typer.Option(help="Absolute tolerance.")] = 1e-9,
     method: Annotated[
-        Optional[str], typer.Option(help="Time stepper: rodas5 (order 5) or rodas4 [default: SolverSettings().method].")
+        Optional[str], typer.Option(help="Time stepper: rodas5 (order 5) or rodas4 (order 4) [default: rodas5].")
     ] = None,
-    t_end: Annotated[float, typer.Option(help="Final time [T].")] = 0.5,
-    n_out: Annotated[Optional[int], typer.Option(help="Number of output intervals (default 200).")] = None,
+    t_end: Annotated[float, typer.Option(help="Final time [T]; with --resume a later one extends the run.")] = 0.5,
+    n_out: Annotated[Optional[int], typer.Option(help="Number of output intervals [default: 200].")] = None,
     dt_out: Annotated[Optional[float], typer.Option(help="Output interval [T] (instead of --n-out).")] = None,
     ic: Annotated[str, typer.Option(help="Initial condition: paper or random.")] = "paper",
-    seed: Annotated[int, typer.Option(help="Seed of the random initial condition.")] = 0,
+    seed: Annotated[int, typer.Option(help="Seed (>= 0) of the random initial condition.")] = 0,
     max_steps: Annotated[int, typer.Option(help="Step budget of the whole run.")] = 5_000_000,
     out: Annotated[Optional[Path], typer.Option(help="Output NetCDF file [default: run.nc, or the resumed file].")] = None,
+    overwrite: Annotated[bool, typer.Option(help=OVERWRITE_HELP)] = False,
     checkpoint_every: Annotated[
-        Optional[float], typer.Option(help="Write the run so far to --out every DT of simulated time.")
+        Optional[float], typer.Option(help="Write the run so far to --out every DT of simulated time [T].")
     ] = None,
     resume: Annotated[
-        Optional[Path], typer.Option(help="Continue an interrupted run file (the file defines the run).")
+        Optional[Path],
+        typer.Option(help="Continue an interrupted run file (the file defines the run; a later --t-end extends it)."),
     ] = None,
     profile: Annotated[
         Optional[list[str]],
@@ -163,33 +203,53 @@ def run(
     """
     from shapeflow.io.runfile import load, save
     from shapeflow.model.grid import Grid
-    from shapeflow.model.params import Params
     from shapeflow.numerics.stepping import SolverFailure, SolverSettings
-    from shapeflow.solve.simulate import resume as resume_run
-    from shapeflow.solve.simulate import simulate
 
     if resume is not None:
-        given = {"preset": preset, "alpha": alpha, "beta": beta, "delta": delta, "eps": eps, "profile": profile}
-        if any(v is not None for v in given.values()):
-            raise ParameterError("--resume continues the stored run; do not give --preset or activities with it")
+        fixed = _given(ctx, FIXED_BY_THE_FILE)
+        if fixed:
+            options = ", ".join(f"--{name.replace('_', '-')}" for name in fixed)
+            raise ParameterError(f"--resume continues the stored run, which fixes {options}; do not give them with it")
         previous = load(resume)
-        out = resume if out is None else out
+        if _given(ctx, ("t_end",)):
+            from shapeflow.io.runfile import extend_schedule
+
+            previous = extend_schedule(previous, t_end)
+        out = check_output(resume if out is None else out, overwrite, own=resume)
         t_total = float(json.loads(previous.attrs["config_json"])["schedule"]["t_end"])
-        start = lambda **hooks: resume_run(previous, **hooks)  # noqa: E731
+
+        def start(**hooks):
+            from shapeflow.solve.simulate import resume as resume_run
+
+            return resume_run(previous, **hooks)
     else:
+        from shapeflow.model.coefficients import Profiles
+        from shapeflow.model.params import Params
+
+        if seed < 0:
+            raise ParameterError(f"--seed {seed}: must be an integer >= 0")
         numbers, profiles = _split_activities({"alpha": alpha, "beta": beta, "delta": delta, "eps": eps}, profile or [])
         params = Params.preset(preset, **numbers) if preset else Params(**numbers)
         grid = Grid(n=n, spacing=spacing)
         settings = SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps, **({} if method is None else {"method": method}))
         if not (math.isfinite(t_end) and t_end > 0):
             raise ParameterError(f"t_end={t_end} must be finite and > 0")
-        out = Path("run.nc") if out is None else out
+        if dt_out is not None and math.isfinite(dt_out) and 0 < dt_out and t_end / dt_out > MAX_OUTPUTS:
+            raise ParameterError(
+                f"--dt-out {dt_out:.3g}: {t_end / dt_out:.3g} output intervals; allowed: at most {MAX_OUTPUTS:.0e} "
+                f"(--dt-out >= {t_end / MAX_OUTPUTS:.3g})"
+            )
+        out = check_output(Path("run.nc") if out is None else out, overwrite)
+        table = Profiles(profiles)
+        table.table(params, grid, t_end)  # every profile checked (finite, positive) before the progress bar; cached
         t_total = t_end
 
         def start(**hooks):
+            from shapeflow.solve.simulate import simulate
+
             return simulate(
                 params, t_end, n_out=n_out, dt_out=dt_out, grid=grid, settings=settings, y0=ic, seed=seed,
-                profiles=profiles, **hooks,
+                profiles=table, **hooks,
             )  # fmt: skip
 
     with _progress_bar(t_total, quiet) as progress, StopOnSignal() as stop:

@@ -6,14 +6,20 @@ Layout of a run file:
 - ``h``, ``Pi``, ``v``, ``Omega`` (t, u, component): frame components of the strain,
   curvature-twist, velocity and angular velocity on the nodes; ``kappa`` (t, u) the
   scalar curvature sqrt(Pi2^2 + Pi3^2) [1/L]
-- ``state`` (unknown,): the exact solver state at the last frame (for resuming)
-- ``t_step`` (step,) [T], ``v_base``, ``Omega_base`` (step, component): the velocities at
-  u = 0 after every accepted step (the solver's record, for the reconstruction)
+- ``state`` (``unknown``,): the exact solver state at the last frame (for resuming). The
+  dimension ``unknown`` has 6 (N-1) entries: the interior nodes j = 1..N-1, six per node in
+  the order w1, w2, w3, Pi1, Pi2, Pi3 (w = h - e1; the end nodes are fixed by the boundary
+  conditions and not unknowns)
+- ``t_step`` (``step``,) [T], ``v_base``, ``Omega_base`` (step, component): the velocities at
+  u = 0 after every accepted step (the solver's record, for the reconstruction). The dimension
+  ``step`` counts the solver's accepted time steps (thousands per output frame in stiff runs),
+  independent of the output times ``t``
 - attrs: ``param_*`` (every :class:`~shapeflow.model.params.Params` field), ``grid_*``,
   ``solver_*`` (settings), ``stat_*`` (solver statistics), ``status``
   (complete / failed / interrupted), ``complete`` (1/0), ``message``, provenance
   (``shapeflow_version``, ``git_commit``, ``host``, ``command_line``, ``created_utc``),
-  ``schema_version``, ``sha256`` (checksum of the numbers, checked on load), and
+  ``schema_version``, ``sha256`` (checksum of the numbers and of every other attribute, checked
+  on load: an edited parameter or config_json is refused), and
   ``config_json`` (all of it as one JSON object, with the output schedule and the
   stepper state needed to resume).
 """
@@ -21,6 +27,7 @@ Layout of a run file:
 from __future__ import annotations
 
 import datetime
+import glob
 import hashlib
 import json
 import os
@@ -28,6 +35,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -39,10 +47,21 @@ from shapeflow.model.dynamics import node_velocities
 from shapeflow.model.grid import Grid
 from shapeflow.model.initial import unpack
 from shapeflow.model.params import COEF_ROWS, ParameterError, Params
-from shapeflow.numerics.stepping import SolverSettings, StepRecord, Trajectory
+from shapeflow.numerics.stepping import (
+    COMPLETE,
+    INTERRUPTED,
+    SolverSettings,
+    StepperState,
+    StepRecord,
+    Trajectory,
+    output_times,
+)
 
-SCHEMA_VERSION = 1
+#: 2: the checksum covers the attributes too (1: the numbers only; no longer read).
+SCHEMA_VERSION = 2
 ENGINE = "h5netcdf"
+#: Bytes per frame and per node of a run in memory at its peak (:func:`trajectory_bytes`).
+PEAK_DOUBLES_PER_NODE = 25
 
 
 class FileFormatError(ValueError):
@@ -79,10 +98,12 @@ def to_dataset(
     h, Pi = unpack(traj.Y, grid)
     v = np.empty_like(h)
     Om = np.empty_like(h)
-    coefs = np.empty((traj.t.size,) + table.base.shape)
+    rows = [COEF_ROWS.index(name) for name in profiles.specs]
+    profiled = np.empty((traj.t.size, len(rows), grid.n + 1))  # only the profiled rows: memory
     for k, y in enumerate(traj.Y):
-        coefs[k] = table.at(float(traj.t[k]))
-        v[k], Om[k] = node_velocities(y, coefs[k], grid)
+        coef = table.at(float(traj.t[k]))
+        profiled[k] = coef[rows]
+        v[k], Om[k] = node_velocities(y, coef, grid)
     dims = ("t", "u", "component")
     ds = xr.Dataset(
         {
@@ -99,8 +120,8 @@ def to_dataset(
         },
         coords={"t": ("t", traj.t, {"units": "T"}), "u": ("u", grid.u, {"units": "L"}), "component": [1, 2, 3]},
     )
-    for name in profiles.specs:
-        ds[f"profile_{name}"] = (("t", "u"), coefs[:, COEF_ROWS.index(name)], {"long_name": f"{name}(u, t)"})
+    for i, name in enumerate(profiles.specs):
+        ds[f"profile_{name}"] = (("t", "u"), profiled[:, i], {"long_name": f"{name}(u, t)"})
     if traj.record is not None:
         V = traj.record.V
         ds = ds.assign_coords(t_step=("step", traj.record.t, {"units": "T", "long_name": "time of every accepted step"}))
@@ -183,25 +204,82 @@ def settings_of(ds: xr.Dataset) -> SolverSettings:
     return SolverSettings(**values)
 
 
+def _plain(value: object) -> object:
+    """An attribute value as plain Python (NetCDF gives numpy scalars and arrays back)."""
+    return value.tolist() if isinstance(value, (np.ndarray, np.generic)) else value
+
+
 def checksum(ds: xr.Dataset) -> str:
-    """SHA-256 over the run's numerical content (coordinates and data variables, in a fixed order)."""
+    """SHA-256 over everything that defines the run: coordinates and data variables (names and
+    bytes, in a fixed order) and every attribute but ``sha256`` itself (config_json included)."""
     digest = hashlib.sha256()
     for name in sorted(ds.coords) + sorted(ds.data_vars):
         digest.update(name.encode())
         digest.update(np.ascontiguousarray(ds[name].values).tobytes())
+    attrs = {key: _plain(value) for key, value in ds.attrs.items() if key != "sha256"}
+    digest.update(json.dumps(attrs, sort_keys=True, default=str).encode())
     return digest.hexdigest()
 
 
-def save(ds: xr.Dataset, path: str | os.PathLike) -> Path:
-    """Write ``ds`` to NetCDF atomically (temporary file in the same folder, fsync, rename), with a
-    SHA-256 of its numbers in the ``sha256`` attribute so that damage is detected on load."""
+def trajectory_bytes(n_frames: int, grid: Grid) -> float:
+    """Peak memory [bytes] of a run of ``n_frames`` output frames on ``grid``, from the solver's
+    states to the written file: :data:`PEAK_DOUBLES_PER_NODE` doubles per frame and node (the
+    states, h, Pi, v, Omega, kappa, and the copies NetCDF encoding makes), measured."""
+    return 8.0 * PEAK_DOUBLES_PER_NODE * n_frames * (grid.n + 1)
+
+
+def check_input_file(path: str | os.PathLike) -> Path:
+    """``path`` as a Path if it is a regular file; else FileFormatError saying what it is."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    ds = ds.assign_attrs(sha256=checksum(ds))
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
+    if not path.exists():
+        raise FileFormatError(f"{path}: no such file")
+    if path.is_dir():
+        raise FileFormatError(f"{path}: is a directory, not a file")
+    if path.is_fifo():
+        raise FileFormatError(f"{path}: is a FIFO (named pipe), not a file")
+    if not path.is_file():
+        raise FileFormatError(f"{path}: is a special file (socket or device), not a file")
+    return path
+
+
+def _pid_alive(pid: int) -> bool:
     try:
-        ds.to_netcdf(tmp, engine=ENGINE)
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_stale_temporaries(path: Path) -> None:
+    """Delete the temporary files of :func:`write_atomic` for ``path`` whose writer process is
+    gone (a kill -9 leaves them behind)."""
+    for tmp in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
+        pid = tmp.name[len(path.name) + 2 :].split(".", 1)[0]
+        if pid.isdigit() and int(pid) != os.getpid() and not _pid_alive(int(pid)):
+            tmp.unlink(missing_ok=True)
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def write_atomic(path: str | os.PathLike, write: Callable[[str], None]) -> Path:
+    """Write a file atomically: ``write(tmp)`` fills a temporary file in the same folder (named
+    ``.NAME.PID.XXXX.tmp``), which is fsync'ed, given the mode 0666 less the umask, and renamed
+    onto ``path`` (through a symlink: the link stays). Stale temporaries of dead writers go."""
+    path = Path(path)
+    if path.is_symlink():
+        path = Path(os.path.realpath(path))
+    remove_stale_temporaries(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp", dir=path.parent)
+    try:
+        os.fchmod(fd, 0o666 & ~_umask())
+        os.close(fd)
+        write(tmp)
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -211,11 +289,19 @@ def save(ds: xr.Dataset, path: str | os.PathLike) -> Path:
     return path
 
 
+def save(ds: xr.Dataset, path: str | os.PathLike) -> Path:
+    """Write ``ds`` to NetCDF atomically (temporary file in the same folder, fsync, rename), with a
+    SHA-256 of its numbers in the ``sha256`` attribute so that damage is detected on load."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ds = ds.assign_attrs(schema_version=SCHEMA_VERSION)
+    ds = ds.assign_attrs(sha256=checksum(ds))
+    return write_atomic(path, lambda tmp: ds.to_netcdf(tmp, engine=ENGINE))
+
+
 def load(path: str | os.PathLike) -> xr.Dataset:
     """Read a run file fully into memory, checking that it is a shapeflow run."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileFormatError(f"{path}: no such file")
+    path = check_input_file(path)
     try:
         with xr.open_dataset(path, engine=ENGINE) as ds:
             ds = ds.load()
@@ -224,16 +310,69 @@ def load(path: str | os.PathLike) -> xr.Dataset:
     missing = [name for name in ("h", "Pi", "v", "Omega", "kappa") if name not in ds]
     if "schema_version" not in ds.attrs or missing:
         raise FileFormatError(f"{path}: not a shapeflow run file (missing {missing or 'schema_version'})")
-    if int(ds.attrs["schema_version"]) > SCHEMA_VERSION:
+    version = _plain(ds.attrs["schema_version"])
+    if not isinstance(version, int) or version < 1:
+        raise FileFormatError(f"{path}: schema version {version!r} is not a version number")
+    if version > SCHEMA_VERSION:
+        raise FileFormatError(f"{path}: schema version {version} is newer than this shapeflow's ({SCHEMA_VERSION})")
+    if version < SCHEMA_VERSION:
         raise FileFormatError(
-            f"{path}: schema version {ds.attrs['schema_version']} is newer than this shapeflow's ({SCHEMA_VERSION})"
+            f"{path}: schema version {version} (its checksum does not cover the metadata); rerun it with this shapeflow"
         )
     if "sha256" not in ds.attrs:
         raise FileFormatError(f"{path}: no checksum; not a run file written by shapeflow.io.runfile.save")
     if ds.attrs["sha256"] != checksum(ds):
-        raise FileFormatError(f"{path}: the data do not match the file's checksum (damaged or edited file)")
-    try:
-        config_of(ds)
-    except (KeyError, ValueError) as exc:
-        raise FileFormatError(f"{path}: damaged run metadata ({exc})") from None
+        raise FileFormatError(f"{path}: the data or metadata do not match the file's checksum (damaged or edited file)")
+    _check_metadata(ds, path)
     return ds
+
+
+#: Entries every run's config_json has.
+CONFIG_KEYS = ("params", "grid", "solver", "schedule", "status", "stepper")
+
+
+def _check_metadata(ds: xr.Dataset, path: Path) -> None:
+    """Refuse metadata that does not describe the file's own run (FileFormatError)."""
+    try:
+        config = config_of(ds)
+    except (KeyError, ValueError, TypeError) as exc:
+        raise FileFormatError(f"{path}: damaged run metadata (config_json: {exc})") from None
+    if not isinstance(config, dict) or any(key not in config for key in CONFIG_KEYS):
+        raise FileFormatError(f"{path}: damaged run metadata (config_json lacks {', '.join(CONFIG_KEYS)})")
+    try:
+        params, grid = params_of(ds), grid_of(ds)
+        settings_of(ds)
+        StepperState.from_dict(config["stepper"])
+        schedule = (float(config["schedule"]["t_end"]), int(config["schedule"]["n_out"]))
+    except (KeyError, ValueError, TypeError, AttributeError) as exc:
+        raise FileFormatError(f"{path}: damaged run metadata (config_json: {type(exc).__name__}: {exc})") from None
+    if ds.sizes["u"] != grid.n + 1 or not np.array_equal(ds["u"].values, grid.u) or ds["state"].size != grid.n_unknowns:
+        raise FileFormatError(f"{path}: damaged run metadata (the grid of config_json is not the file's grid)")
+    if any(_plain(ds.attrs.get(f"param_{k}")) != v for k, v in params.as_dict().items()):
+        raise FileFormatError(f"{path}: damaged run metadata (param_* attributes differ from config_json)")
+    if not (np.isfinite(schedule[0]) and schedule[0] > 0 and schedule[1] >= 1):
+        raise FileFormatError(f"{path}: damaged run metadata (schedule {schedule})")
+
+
+def extend_schedule(ds: xr.Dataset, t_end: float) -> xr.Dataset:
+    """The run ``ds`` (interrupted or complete) with its output schedule extended to a later
+    ``t_end`` [T] at the same output interval, ready for :func:`shapeflow.simulate.resume`.
+    The stored frames must be the first frames of the new schedule exactly (ParameterError if
+    ``t_end`` is earlier or not a whole number of output intervals)."""
+    config = config_of(ds)
+    old, n_old = float(config["schedule"]["t_end"]), int(config["schedule"]["n_out"])
+    if t_end == old:
+        return ds
+    if not (np.isfinite(t_end) and t_end > old):
+        raise ParameterError(f"--t-end {t_end:g}: the run ends at t={old:g}; only a later --t-end extends it")
+    dt = old / n_old
+    n_new = int(round(t_end / dt))
+    t_new = output_times(t_end, n_new)
+    if abs(n_new * dt - t_end) > 1e-9 * t_end or not np.array_equal(t_new[: ds.sizes["t"]], ds["t"].values):
+        raise ParameterError(
+            f"--t-end {t_end:g}: not a whole number of the run's output intervals dt = {dt:.6g}; e.g. {n_new * dt:.6g}"
+        )
+    config["schedule"] = {"t_end": float(t_end), "n_out": n_new}
+    if config["status"] == COMPLETE:
+        config["status"] = INTERRUPTED  # a finished run goes on from its last frame like a stopped one
+    return ds.assign_attrs(config_json=json.dumps(config))

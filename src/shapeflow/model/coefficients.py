@@ -46,7 +46,12 @@ FUNCTIONS: dict[str, Callable] = {
     "sin": np.sin, "cos": np.cos, "tan": np.tan, "exp": np.exp, "log": np.log, "sqrt": np.sqrt,
     "tanh": np.tanh, "abs": np.abs, "min": np.minimum, "max": np.maximum, "step": _step, "ramp": _ramp,
 }  # fmt: skip
+#: How many arguments each function takes (fewest, most): exactly its mathematical arity, so that
+#: no argument can reach numpy as an output array.
+ARITY: dict[str, tuple[int, int]] = {**{name: (1, 1) for name in FUNCTIONS}, "min": (2, 2), "max": (2, 2), "ramp": (1, 3)}
 VARIABLES = ("u", "t", "L", "pi")
+#: Bounds on an expression: characters, nesting depth of its tree, and nodes of its tree.
+MAX_LENGTH, MAX_DEPTH, MAX_NODES = 2000, 200, 1000
 _BINARY = {ast.Add: np.add, ast.Sub: np.subtract, ast.Mult: np.multiply, ast.Div: np.divide, ast.Pow: np.power}
 _UNARY = {ast.USub: np.negative, ast.UAdd: np.positive}
 
@@ -60,6 +65,20 @@ def _point(text: str, node: ast.AST | None, why: str) -> ExpressionError:
     return ExpressionError(f"{why}\n  {text}\n  {' ' * col}^")
 
 
+def _check_size(body: ast.AST) -> None:
+    """Refuse a tree deeper than :data:`MAX_DEPTH` or larger than :data:`MAX_NODES` (iteratively:
+    no recursion on an attacker's depth)."""
+    stack, count = [(body, 1)], 0
+    while stack:
+        node, depth = stack.pop()
+        count += 1
+        if depth > MAX_DEPTH:
+            raise ExpressionError(f"expression nested too deeply; allowed: at most {MAX_DEPTH} levels")
+        if count > MAX_NODES:
+            raise ExpressionError(f"expression too large; allowed: at most {MAX_NODES} terms and operations")
+        stack.extend((child, depth + 1) for child in ast.iter_child_nodes(node) if not isinstance(child, (ast.operator, ast.unaryop, ast.expr_context)))
+
+
 @dataclass(frozen=True)
 class Expression:
     """A parsed expression in u, t, L, pi; call it as ``expr(u, t, L)``."""
@@ -69,12 +88,20 @@ class Expression:
 
     @classmethod
     def parse(cls, text: str) -> "Expression":
+        """Parse and check ``text``; raises :class:`ExpressionError` (bounded: :data:`MAX_LENGTH`
+        characters, :data:`MAX_DEPTH` levels, :data:`MAX_NODES` nodes)."""
+        text = str(text).strip()
+        if len(text) > MAX_LENGTH:
+            raise ExpressionError(f"expression of {len(text)} characters; allowed: at most {MAX_LENGTH}")
         try:
-            tree = ast.parse(text.strip(), mode="eval")
+            tree = ast.parse(text, mode="eval")
         except SyntaxError as exc:
-            col = exc.offset - 1 if exc.offset else len(text.strip())  # offset 0: the end of the text
-            raise ExpressionError(f"malformed expression ({exc.msg})\n  {text.strip()}\n  {' ' * col}^") from None
-        expr = cls(text.strip(), tree)
+            col = exc.offset - 1 if exc.offset else len(text)  # offset 0: the end of the text
+            raise ExpressionError(f"malformed expression ({exc.msg})\n  {text}\n  {' ' * col}^") from None
+        except (RecursionError, MemoryError, ValueError) as exc:
+            raise ExpressionError(f"malformed expression ({type(exc).__name__}: nested too deeply)") from None
+        _check_size(tree.body)
+        expr = cls(text, tree)
         expr._check(tree.body)
         return expr
 
@@ -82,6 +109,12 @@ class Expression:
         if isinstance(node, ast.Constant):
             if not isinstance(node.value, (int, float)) or isinstance(node.value, bool):
                 raise _point(self.text, node, f"only numbers are allowed as constants, not {node.value!r}")
+            try:
+                finite = np.isfinite(float(node.value))
+            except OverflowError:
+                finite = False
+            if not finite:
+                raise _point(self.text, node, f"number too large (|x| < {np.finfo(float).max:.3g})")
         elif isinstance(node, ast.Name):
             if node.id not in VARIABLES:
                 raise _point(self.text, node, f"unknown name {node.id!r}; allowed: {', '.join(VARIABLES)}")
@@ -93,6 +126,10 @@ class Expression:
         elif isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and not node.keywords:
             if node.func.id not in FUNCTIONS:
                 raise _point(self.text, node, f"unknown function {node.func.id!r}; allowed: {', '.join(FUNCTIONS)}")
+            fewest, most = ARITY[node.func.id]
+            if not fewest <= len(node.args) <= most:
+                takes = str(fewest) if fewest == most else f"{fewest} to {most}"
+                raise _point(self.text, node, f"{node.func.id} takes {takes} argument{'s' * (most > 1)}, not {len(node.args)}")
             for arg in node.args:
                 self._check(arg)
         else:
@@ -103,7 +140,9 @@ class Expression:
         return any(isinstance(n, ast.Name) and n.id == "t" for n in ast.walk(self.tree))
 
     def __call__(self, u: np.ndarray, t: float, L: float = 1.0) -> np.ndarray:
-        env = {"u": np.asarray(u, float), "t": float(t), "L": float(L), "pi": np.pi}
+        u = np.array(u, float)  # a private, read-only copy: nothing in an expression can write to the caller's arrays
+        u.flags.writeable = False
+        env = {"u": u, "t": float(t), "L": float(L), "pi": np.pi}
         with np.errstate(all="ignore"):
             value = np.broadcast_to(np.asarray(self._eval(self.tree.body, env), float), np.shape(u)).copy()
             if not np.all(np.isfinite(value)):
@@ -173,6 +212,7 @@ class Profiles:
     """Field name -> profile (number, node array, callable f(u, t), or expression string)."""
 
     specs: Mapping[str, Spec] = field(default_factory=dict)
+    _tables: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         parsed = {}
@@ -224,7 +264,18 @@ class Profiles:
         return False
 
     def table(self, params: Params, grid: Grid, t_end: float, n_knots: int = 2001) -> CoefficientTable:
-        """The stepper's coefficient table on [0, t_end], checked once (shape, finite, positive)."""
+        """The stepper's coefficient table on [0, t_end], checked once (shape, finite, positive).
+
+        Built once per (params, grid, t_end, n_knots) and cached: a run's checkpoints and its
+        final Dataset reuse the table instead of sampling the profiles again."""
+        key = (params, repr(sorted(grid.as_dict().items())), float(t_end), int(n_knots))
+        if key not in self._tables:
+            if len(self._tables) >= 4:
+                self._tables.pop(next(iter(self._tables)))
+            self._tables[key] = self._build(params, grid, t_end, n_knots)
+        return self._tables[key]
+
+    def _build(self, params: Params, grid: Grid, t_end: float, n_knots: int) -> CoefficientTable:
         base = params.coefficients(grid.n + 1)
         varying = []
         for name, spec in self.specs.items():
