@@ -241,7 +241,7 @@ def test_expression_size_is_bounded():
 HUGE = {
     "long integer": "1" * 500,
     "long hex": "0x" + "f" * 400,
-    "deep nesting": "(" * 200 + "u" + ")" * 200,
+    "deep nesting": "sin(" * 300 + "u" + ")" * 300,
     "1000-term sum": "+".join(["u"] * 1000),
     "deep unary chain": "-" * 1000 + "u",
     "1e5 unary minus": "-" * 100_000 + "u",
@@ -377,20 +377,22 @@ from shapeflow.cli import main
 from shapeflow.io import trajectory_bytes
 sf.simulate(sf.Params(alpha=50.0), 1e-6, n_out=2, grid=sf.Grid(20))  # compile and warm up
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-sys.argv = ["shapeflow", "run", "--alpha", "50", "--n", sys.argv[1], "--n-out", sys.argv[2],
-            "--t-end", "1e-5", "--quiet", "--out", sys.argv[3]]
+n, n_out, out = sys.argv[1:]
+sys.argv = ["shapeflow", "run", "--alpha", "50", "--n", n, "--n-out", n_out, "--t-end", "1e-5", "--quiet", "--out", out]
 try:
     main()
 except SystemExit as exit:
     assert not exit.code, exit.code
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 - base
-print(peak, trajectory_bytes(int(sys.argv[2]) + 1, sf.Grid(int(sys.argv[1]))))
+print(peak, trajectory_bytes(int(n_out) + 1, sf.Grid(int(n))))
 """
 
 
+@pytest.mark.slow
 def test_memory_estimate_matches_the_measured_peak(tmp_path):
+    """The guard's estimate against the peak resident memory of ``shapeflow run`` (~400 MB, 20 s)."""
     done = subprocess.run(
-        [sys.executable, "-c", PEAK_SCRIPT, "4000", "1500", str(tmp_path / "r.nc")], capture_output=True, text=True
+        [sys.executable, "-c", PEAK_SCRIPT, "2000", "1000", str(tmp_path / "r.nc")], capture_output=True, text=True
     )
     assert done.returncode == 0, done.stderr
     peak, estimate = map(float, done.stdout.split())

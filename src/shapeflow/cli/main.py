@@ -106,6 +106,10 @@ def _split_activities(activities: dict[str, str | None], profile: list[str]) -> 
             numbers[name] = float(text)
         except ValueError:
             profiles[name] = _expression(f"--{name}", text)
+            continue
+        if not math.isfinite(numbers[name]):
+            shown = text if len(text) <= 24 else f"{text[:12]}... ({len(text)} characters)"
+            raise ParameterError(f"--{name}: {shown} is not a finite number ({name} must be finite)")
     for item in profile:
         name, sep, text = item.partition("=")
         name = name.strip()

@@ -8,6 +8,8 @@ from typing import Annotated, Optional
 
 import typer
 
+from .cli_common import OVERWRITE_HELP, check_output
+
 
 class Scheme(str, Enum):
     """Reconstruction schemes (see :mod:`shapeflow.analysis.reconstruct`)."""
@@ -19,7 +21,8 @@ class Scheme(str, Enum):
 def reconstruct(
     path: Annotated[Path, typer.Argument(help="A run file written by 'shapeflow run'.")],
     scheme: Annotated[Scheme, typer.Option(help="Lie-group scheme in t and u.")] = Scheme.magnus4,
-    out: Annotated[Optional[Path], typer.Option(help="Output file (default: rewrite PATH in place, atomically).")] = None,
+    out: Annotated[Optional[Path], typer.Option(help="Output file [default: rewrite PATH in place, atomically].")] = None,
+    overwrite: Annotated[bool, typer.Option(help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Reconstruct the centreline r and directors e_i in physical space and store them in the run file."""
     from shapeflow.analysis.reconstruct import reconstruct_dataset
@@ -28,10 +31,12 @@ def reconstruct(
     from shapeflow.model.params import ParameterError
 
     try:
-        ds = reconstruct_dataset(load(path), scheme=scheme.value)
+        run = load(path)
+        target = check_output(path if out is None else out, overwrite, own=path)
+        ds = reconstruct_dataset(run, scheme=scheme.value)
     except (ParameterError, FileFormatError) as exc:
         fail(str(exc))
-    target = save(ds, path if out is None else out)
+    target = save(ds, target)
     typer.echo(f"wrote r and frames ({scheme.value}) to {target}", err=True)
 
 

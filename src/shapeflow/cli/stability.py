@@ -10,9 +10,11 @@ import json
 from pathlib import Path
 from typing import Annotated, Any
 
+import numpy as np
 import typer
 
-from shapeflow.cli.common import refuse_bad_input
+from shapeflow.cli.common import OVERWRITE_HELP, check_output, refuse_bad_input
+from shapeflow.model.params import ParameterError
 from shapeflow.solve import stability
 from shapeflow.solve.stability import DEFAULT_SIZE
 
@@ -46,7 +48,17 @@ def spectrum(
     """Leading eigenvalues zeta [1/T] of L (mu = beta + i delta, nu = alpha - i eps), each checked
     against a second resolution."""
     mu, nu = stability.complex_activities(alpha, beta, delta, eps)
-    result = stability.converged_spectrum(mu, nu, k=k, size=size)
+    try:
+        with np.errstate(all="ignore"):
+            result = stability.converged_spectrum(mu, nu, k=k, size=size)
+        finite = bool(np.all(np.isfinite(result.zeta)) and np.all(np.isfinite(result.error)))
+    except (ValueError, np.linalg.LinAlgError):  # a matrix with inf or NaN entries
+        finite = False
+    if not finite:
+        raise ParameterError(
+            f"the spectrum at mu = {mu:.3g}, nu = {nu:.3g} is not finite (activities too large for double "
+            "precision); give smaller --alpha, --beta, --delta, --eps"
+        )
     data = {
         "eigenvalues": [[z.real, z.imag] for z in result.zeta],
         "error": result.error.tolist(),
@@ -119,12 +131,15 @@ def hopf(
 @refuse_bad_input
 def boundaries(
     out: Annotated[Path | None, typer.Option(help="Write the figure here (PNG, SVG, PDF by suffix).")] = None,
+    overwrite: Annotated[bool, typer.Option(help=OVERWRITE_HELP)] = False,
     alpha_max: Annotated[float, typer.Option(help="Right edge of the (alpha, beta) box (> 0).")] = 160.0,
     beta_max: Annotated[float, typer.Option(help="Top edge of the (alpha, beta) box (> 0).")] = 8.0,
     size: Size = DEFAULT_SIZE,
     as_json: Json = False,
 ) -> None:
     """Stability boundaries in the (alpha, beta) plane at delta = eps = 0 (paper Fig. 3(g))."""
+    if out is not None:
+        check_output(out, overwrite)
     result = stability.stability_boundaries(size, stability.Box(alpha_max, beta_max))
     data = result.as_dict()
     if out is not None:

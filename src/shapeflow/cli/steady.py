@@ -17,7 +17,7 @@ from typing import Annotated, Any, Optional, TypeVar
 import numpy as np
 import typer
 
-from shapeflow.cli.common import EXIT_SOLVER, fail, refuse_bad_input
+from shapeflow.cli.common import EXIT_SOLVER, OVERWRITE_HELP, check_output, fail, refuse_bad_input
 from shapeflow.model.params import ParameterError, Params
 from shapeflow.solve import steady
 
@@ -70,6 +70,16 @@ def _range(text: str | None, name: str) -> tuple[float, float]:
     return a, b
 
 
+def check_steps(ds: float, ds_max: float, max_points: int) -> None:
+    """Refuse continuation steps that are not finite and > 0, ds_max < ds, or fewer than 2 points."""
+    if not (math.isfinite(ds) and ds > 0):
+        raise ParameterError(f"--ds {ds}: the first step must be finite and > 0")
+    if not (math.isfinite(ds_max) and ds_max >= ds):
+        raise ParameterError(f"--ds-max {ds_max}: the largest step must be finite and >= --ds ({ds})")
+    if max_points < 2:
+        raise ParameterError(f"--max-points {max_points}: a branch needs at least 2 points")
+
+
 def steady_command(
     ctx: typer.Context,
     shape: Shape = "u",
@@ -88,7 +98,7 @@ def steady_command(
         return
     from shapeflow.io.runfile import load
 
-    run = load(start) if start is not None else None
+    run = load(start) if start is not None else None  # a missing or foreign file: exit 2
     found = steady.steady_state(_params(shape, alpha, delta), shape, model, n, size, run, stability)
     data = {"shape": shape, **found.as_dict()}
     if as_json:
@@ -122,6 +132,7 @@ def continue_command(
     ds_max: Annotated[float, typer.Option(help="Largest continuation step.")] = 1.0,
     max_points: Annotated[int, typer.Option(help="Most points on the branch.")] = 200,
     out: Annotated[Path, typer.Option(help="Output NetCDF file of the branch.")] = Path("branch.nc"),
+    overwrite: Annotated[bool, typer.Option(help=OVERWRITE_HELP)] = False,
     plot: Annotated[Optional[Path], typer.Option(help="Also draw the branch with simulated points to this image.")] = None,
     sim_points: Annotated[int, typer.Option(help="Simulations overlaid on the plot.")] = 5,
     as_json: Json = False,
@@ -130,6 +141,10 @@ def continue_command(
     stability of every point, folds / branch points / Hopf points detected) and write it."""
     from shapeflow.io.runfile import save
 
+    check_steps(ds, ds_max, max_points)
+    out = check_output(out, overwrite)
+    if plot is not None:
+        check_output(plot, overwrite, "--plot")
     own = steady.SHAPES[shape][0] if shape in steady.SHAPES else None
     text = {"alpha": alpha, "delta": delta}.get(own)
     if own is None or text is None:

@@ -16,7 +16,7 @@ from typing import Annotated
 
 import typer
 
-from shapeflow.cli.common import EXIT_SOLVER, fail, refuse_bad_input
+from shapeflow.cli.common import EXIT_SOLVER, OVERWRITE_HELP, check_output, fail, refuse_bad_input
 
 EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
 
@@ -122,16 +122,17 @@ def sweep(
         LocalExecutor,
         SweepSettings,
         SweepStore,
+        check_size,
         grid_points,
         parse_values,
+        spec_count,
         run_sweep,
     )
     from shapeflow.viz.phase_plots import class_counts
 
-    axes = {
-        name: parse_values(spec, name)
-        for name, spec in (("alpha", alpha), ("beta", beta), ("delta", delta), ("eps", eps))
-    }
+    specs = {"alpha": alpha, "beta": beta, "delta": delta, "eps": eps}
+    check_size({name: spec_count(spec, name) for name, spec in specs.items()})  # before any value is built
+    axes = {name: parse_values(spec, name) for name, spec in specs.items()}
     settings = SweepSettings(
         t_end=t_end, n=n, n_out=n_out, solver=SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps),
         lyapunov_t=lyapunov_t,
@@ -139,13 +140,14 @@ def sweep(
     if scheduler and workers is not None:
         raise ParameterError("give --workers (local pool) or --scheduler (Dask cluster), not both")
     points = grid_points(axes)
-    target = SweepStore(store, settings)
+    SweepStore.check(store, settings)  # nothing is written before every check has passed
     if scheduler:
         executor = DaskExecutor(scheduler)
     else:
         executor = InlineExecutor() if workers == 0 else LocalExecutor(workers)
     try:
         with _stop_on_signals(), executor, _progress(quiet) as progress:
+            target = SweepStore(store, settings)
             report = run_sweep(target, points, executor, progress, retry_failed)
     except Interrupted as stop:
         kept = len(target.records())
@@ -172,6 +174,7 @@ def sweep(
 def phase_diagram(
     store: Annotated[Path, typer.Argument(help="A store written by 'shapeflow sweep'.")],
     out: Annotated[Path, typer.Option(help="Figure file (PNG, SVG, PDF by suffix).")] = Path("phase.png"),
+    overwrite: Annotated[bool, typer.Option(help=OVERWRITE_HELP)] = False,
     x: Annotated[str, typer.Option(help="Horizontal axis (an activity).")] = "alpha",
     y: Annotated[str, typer.Option(help="Vertical axis (an activity).")] = "beta",
     boundaries: Annotated[
@@ -189,6 +192,7 @@ def phase_diagram(
         stability_curves,
     )
 
+    check_output(out, overwrite)
     view = SweepStore.open(store).write_view()
     if view.sizes["point"] == 0:
         fail(f"{store} holds no points yet")

@@ -11,7 +11,7 @@ from typing import Annotated
 
 import typer
 
-from shapeflow.cli.common import refuse_bad_input
+from shapeflow.cli.common import OVERWRITE_HELP, check_output, check_output_folder, refuse_bad_input
 
 
 class Camera(str, Enum):
@@ -19,7 +19,8 @@ class Camera(str, Enum):
     fixed = "fixed"
 
 
-Run = Annotated[Path, typer.Argument(help="A run file written by 'shapeflow run'.", exists=True, dir_okay=False)]
+Run = Annotated[Path, typer.Argument(help="A run file written by 'shapeflow run'.")]
+Overwrite = Annotated[bool, typer.Option(help=OVERWRITE_HELP)]
 
 
 @contextmanager
@@ -63,11 +64,13 @@ def plot_command(
     ],
     out: Annotated[Path, typer.Option(help="Output figure: .png, .pdf or .svg.")],
     dpi: Annotated[int, typer.Option(help="Resolution of a .png [pixels per inch].", min=20, max=1200)] = 200,
+    overwrite: Overwrite = False,
 ) -> None:
     """Draw one figure of a run (3D kinds reconstruct the rod when the file has no r)."""
     from shapeflow.io.runfile import load
     from shapeflow.viz.plot import figure, save_figure
 
+    check_output(out, overwrite)
     target = save_figure(figure(load(path), kind), out, dpi)
     typer.echo(f"wrote {target}", err=True)
 
@@ -84,11 +87,13 @@ def animate_command(
     workers: Annotated[int | None, typer.Option(help="Processes rendering frames (default: the CPUs).", min=1)] = None,
     dpi: Annotated[int, typer.Option(help="Text scale of the 1024x448 frames [dots per inch].", min=40, max=300)] = 100,
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
+    overwrite: Overwrite = False,
 ) -> None:
     """Movie of a run: the rod in 3D shaded by curvature beside its kymograph with a moving time line."""
     from shapeflow.io.runfile import load
     from shapeflow.viz.animate import MovieSettings, animate
 
+    check_output(out, overwrite)
     settings = MovieSettings(fps=fps, camera=camera.value, n_frames=frames, workers=workers, dpi=dpi)
     with _bar("rendering", quiet) as progress:
         report = (lambda done, total: progress("frames", done, total)) if progress else None
@@ -101,11 +106,13 @@ def view_command(
     path: Run,
     out: Annotated[Path, typer.Option(help="Output page (.html, self-contained, works offline).")],
     max_frames: Annotated[int, typer.Option(help="Most frames put into the page (evenly spaced).", min=2)] = 600,
+    overwrite: Overwrite = False,
 ) -> None:
     """Write an interactive 3D viewer of a run: orbit, zoom, play/pause, time slider, kymograph, parameters."""
     from shapeflow.io.runfile import load
     from shapeflow.viz.viewer import write_viewer
 
+    check_output(out, overwrite)
     target = write_viewer(load(path), out, max_frames=max_frames)
     typer.echo(f"wrote {target} ({target.stat().st_size / 1e6:.1f} MB)", err=True)
 
@@ -125,20 +132,40 @@ def reproduce_command(
     """Regenerate the paper's Figs. 2-4, S1-S3 and Movies 1-3 and the table of its stated numbers."""
     from shapeflow.paper.reproduce import FULL, QUICK, reproduce
 
+    check_output_folder(out)
     profile = QUICK if quick else FULL
     typer.echo(
         f"reproduce ({profile.name}, N = {profile.n}): expected ~{profile.minutes:g} min on 2 cores; writing {out}/", err=True
     )
     with _bar("reproducing", quiet) as progress:
         report = reproduce(out, profile, tuple(only) if only else None, numbers, progress)
-    for row in report.rows:
-        typer.echo(f"{row.status:>24}  {row.quantity}")
+    typer.echo(numbers_table(report.rows))
     bad = [p for p in report.panels if p.status != "ok"]
     for p in bad:
         typer.echo(f"{p.status:>24}  {p.panel.key}")
     typer.echo(f"report: {out / 'index.html'} and {out / 'README.md'} ({report.seconds / 60:.1f} min)", err=True)
     if not report.ok:
         raise typer.Exit(1)
+
+
+def _cell(value: object, digits: str = ".6g") -> str:
+    """A table cell: a number with ``digits``, text as it is, '-' for nothing."""
+    if value is None or value == "":
+        return "-"
+    return format(value, digits) if isinstance(value, (int, float)) else str(value)
+
+
+def numbers_table(rows: list) -> str:
+    """The reproduce report's rows as a text table with a header: quantity, paper, computed,
+    difference (relative), tolerance, status."""
+    head = ("quantity", "paper", "computed", "difference", "tolerance", "status")
+    body = [
+        (r.quantity, _cell(r.paper), _cell(r.computed), _cell(r.rel_diff, ".2g"), _cell(r.tolerance), r.status)
+        for r in rows
+    ]
+    widths = [max(len(line[i]) for line in (head, *body)) for i in range(len(head))]
+    lines = ["  ".join(cell.ljust(w) for cell, w in zip(line, widths, strict=True)).rstrip() for line in (head, *body)]
+    return "\n".join([lines[0], "  ".join("-" * w for w in widths), *lines[1:]])
 
 
 def register(app: typer.Typer) -> None:

@@ -60,8 +60,8 @@ from shapeflow.numerics.stepping import (
 #: 2: the checksum covers the attributes too (1: the numbers only; no longer read).
 SCHEMA_VERSION = 2
 ENGINE = "h5netcdf"
-#: Bytes per frame and per node of a run in memory at its peak (:func:`trajectory_bytes`).
-PEAK_DOUBLES_PER_NODE = 25
+#: Doubles per frame and per node of a run in memory at its peak (:func:`trajectory_bytes`).
+PEAK_DOUBLES_PER_NODE = 23  # measured 22.2-22.4 (N = 1000-20000, 300-6000 frames; tests/test_hardening.py)
 
 
 class FileFormatError(ValueError):

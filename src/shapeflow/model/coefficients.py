@@ -61,8 +61,11 @@ class ExpressionError(ParameterError):
 
 
 def _point(text: str, node: ast.AST | None, why: str) -> ExpressionError:
+    """The error ``why`` with the text (at most 60 characters around the offending column) and a caret."""
     col = getattr(node, "col_offset", 0) if node is not None else 0
-    return ExpressionError(f"{why}\n  {text}\n  {' ' * col}^")
+    start = max(0, min(col - 30, len(text) - 60))
+    shown = ("..." if start else "") + text[start : start + 60] + ("..." if start + 60 < len(text) else "")
+    return ExpressionError(f"{why}\n  {shown}\n  {' ' * (col - start + (3 if start else 0))}^")
 
 
 def _check_size(body: ast.AST) -> None:
@@ -97,7 +100,7 @@ class Expression:
             tree = ast.parse(text, mode="eval")
         except SyntaxError as exc:
             col = exc.offset - 1 if exc.offset else len(text)  # offset 0: the end of the text
-            raise ExpressionError(f"malformed expression ({exc.msg})\n  {text}\n  {' ' * col}^") from None
+            raise _point(text, ast.Constant(0, col_offset=col), f"malformed expression ({exc.msg})") from None
         except (RecursionError, MemoryError, ValueError) as exc:
             raise ExpressionError(f"malformed expression ({type(exc).__name__}: nested too deeply)") from None
         _check_size(tree.body)

@@ -15,6 +15,7 @@ from shapeflow.io.runfile import (
     record_of,
     settings_of,
     to_dataset,
+    trajectory_bytes,
 )
 from shapeflow.model import initial
 from shapeflow.model.coefficients import Profiles, Spec
@@ -48,13 +49,13 @@ def initial_state(
     return np.asarray(ic, dtype=float)
 
 
-#: Largest in-memory trajectory accepted [bytes] (frames x unknowns x the five stored fields).
+#: Largest in-memory trajectory accepted [bytes] (its measured peak, :func:`shapeflow.io.trajectory_bytes`).
 MAX_TRAJECTORY_BYTES = 8e9
 
 
 def check_output_size(n_frames: int, grid: Grid) -> None:
     """Refuse an output schedule whose trajectory would not fit in memory."""
-    size = 8.0 * n_frames * (grid.n_unknowns + 13 * (grid.n + 1))
+    size = trajectory_bytes(n_frames, grid)
     if size > MAX_TRAJECTORY_BYTES:
         raise ParameterError(
             f"n_out={n_frames - 1} at n={grid.n} would need {size / 1e9:.1f} GB; "

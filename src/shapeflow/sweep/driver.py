@@ -25,6 +25,7 @@ import json
 import math
 import multiprocessing
 import os
+import shutil
 import socket
 import tempfile
 import threading
@@ -48,7 +49,7 @@ from shapeflow.analysis.attractors import (
 )
 from shapeflow.analysis.observables import window
 from shapeflow.analysis.reconstruct import reconstruct_dataset, rigid_motion
-from shapeflow.io.runfile import FileFormatError
+from shapeflow.io.runfile import FileFormatError, write_atomic
 from shapeflow.model.grid import Grid
 from shapeflow.model.params import ACTIVITIES, ParameterError, Params
 from shapeflow.numerics.stepping import SolverFailure, SolverSettings
@@ -63,6 +64,10 @@ MAX_ATTEMPTS = 2
 MAX_POOL_RESTARTS = 3
 #: Seconds between checks of the executor while waiting (keeps Ctrl-C responsive).
 POLL_S = 0.5
+#: Most points of one sweep (a larger grid is refused before anything is allocated or written).
+MAX_POINTS = 100_000
+#: Entries every point record has.
+RECORD_KEYS = ("key", "settings_key", "params", "status", "attempts", "run")
 
 
 # ----------------------------------------------------------------------------
@@ -70,8 +75,20 @@ POLL_S = 0.5
 # ----------------------------------------------------------------------------
 
 
+def spec_count(spec: str, name: str = "value") -> int:
+    """How many values ``spec`` ("a:b:k" or "x") stands for, checked, without building them."""
+    return _parse_spec(spec, name)[2]
+
+
 def parse_values(spec: str, name: str = "value") -> np.ndarray:
     """``"a:b:k"`` -> k evenly spaced values from a to b inclusive; ``"x"`` -> [x]."""
+    a, b, k = _parse_spec(spec, name)
+    if k > MAX_POINTS:
+        raise ParameterError(f"--{name} {spec!r}: {k} values; allowed: at most {MAX_POINTS} points in a sweep")
+    return np.linspace(a, b, k)
+
+
+def _parse_spec(spec: str, name: str) -> tuple[float, float, int]:
     parts = str(spec).split(":")
     try:
         numbers = [float(p) for p in parts]
@@ -80,13 +97,23 @@ def parse_values(spec: str, name: str = "value") -> np.ndarray:
     if not all(math.isfinite(x) for x in numbers):
         raise ParameterError(f"--{name} {spec!r}: values must be finite")
     if len(numbers) == 1:
-        return np.array(numbers)
+        return numbers[0], numbers[0], 1
     if len(numbers) != 3 or numbers[2] != int(numbers[2]) or numbers[2] < 1:
         raise ParameterError(f"--{name} {spec!r}: expected a:b:k with an integer count k >= 1")
     a, b, k = numbers[0], numbers[1], int(numbers[2])
     if k == 1 and a != b:
         raise ParameterError(f"--{name} {spec!r}: one value from a to b needs a = b")
-    return np.linspace(a, b, k)
+    return a, b, k
+
+
+def check_size(counts: Mapping[str, int]) -> int:
+    """The number of points of a grid of ``counts`` (activity -> number of values);
+    ParameterError beyond :data:`MAX_POINTS`."""
+    count = math.prod(counts.values())
+    if count > MAX_POINTS:
+        sizes = " x ".join(f"{k} {name}" for name, k in counts.items() if k > 1)
+        raise ParameterError(f"the sweep has {count} points ({sizes}); allowed: at most {MAX_POINTS}")
+    return count
 
 
 def grid_points(axes: Mapping[str, Sequence[float]], base: Params | None = None) -> list[dict[str, float]]:
@@ -95,6 +122,7 @@ def grid_points(axes: Mapping[str, Sequence[float]], base: Params | None = None)
     unknown = set(axes) - set(ACTIVITIES)
     if unknown:
         raise ParameterError(f"sweep axes {sorted(unknown)}; allowed: {', '.join(ACTIVITIES)}")
+    check_size({name: len(values) for name, values in axes.items()})
     base = Params() if base is None else base
     names = list(axes)
     combos = itertools.product(*axes.values())
@@ -264,16 +292,7 @@ def failed_record(params: Mapping[str, float], settings: SweepSettings, attempt:
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(path, lambda tmp: Path(tmp).write_text(text))
 
 
 class SweepStore:
@@ -285,22 +304,35 @@ class SweepStore:
         self.path = Path(path)
         self.settings = settings
         manifest = self.path / MANIFEST
-        if manifest.exists():
-            stored = _read_manifest(self.path)
-            if stored != settings:
-                a, b = stored.as_dict(), settings.as_dict()
-                diff = ", ".join(f"{k}: stored {a[k]} vs given {b[k]}" for k in a if a[k] != b[k])
-                raise ParameterError(f"{self.path} holds a sweep with other settings ({diff}); use another --store")
-        else:
-            if self.path.exists() and any(self.path.iterdir()):
-                raise ParameterError(f"{self.path} exists and is not a sweep store; use another --store")
+        if not self.check(self.path, settings):
             self.path.mkdir(parents=True, exist_ok=True)
             body = {"schema_version": SCHEMA_VERSION, "settings": settings.as_dict(), "settings_key": settings.key()}
             _write_atomic(manifest, json.dumps(body, indent=2))
         (self.path / POINTS).mkdir(exist_ok=True)
 
+    @staticmethod
+    def check(path: Path, settings: SweepSettings) -> bool:
+        """Whether ``path`` holds a store of ``settings`` (True) or can become one (False: missing
+        or an empty folder); ParameterError otherwise. Writes nothing."""
+        if path.exists() and not path.is_dir():
+            raise ParameterError(f"{path}: not a directory (a file); give a new or existing store folder")
+        if (path / MANIFEST).exists():
+            stored = _read_manifest(path)
+            if stored != settings:
+                a, b = stored.as_dict(), settings.as_dict()
+                diff = ", ".join(f"{k}: stored {a[k]} vs given {b[k]}" for k in a if a[k] != b[k])
+                raise ParameterError(f"{path} holds a sweep with other settings ({diff}); use another --store")
+            return True
+        if path.exists() and any(path.iterdir()):
+            raise ParameterError(f"{path} exists and is not a sweep store; use another --store")
+        if not path.parent.is_dir():
+            raise ParameterError(f"{path}: the folder {path.parent} does not exist (create it first)")
+        return False
+
     @classmethod
     def open(cls, path: str | os.PathLike) -> SweepStore:
+        if not Path(path).exists():
+            raise FileFormatError(f"{path}: no such file or directory")
         return cls(path, _read_manifest(Path(path)))
 
     def point_path(self, key: str) -> Path:
@@ -323,6 +355,10 @@ class SweepStore:
             except (OSError, ValueError) as exc:
                 warnings.warn(f"{path}: unreadable point file ({exc}); the point will be recomputed", stacklevel=2)
                 continue
+            if not isinstance(record, dict) or any(k not in record for k in RECORD_KEYS) or not isinstance(record["params"], dict):
+                lacks = ", ".join(RECORD_KEYS) if not isinstance(record, dict) else ", ".join(k for k in RECORD_KEYS if k not in record)
+                warnings.warn(f"{path}: damaged point file (not a record with {lacks}); the point will be recomputed", stacklevel=2)
+                continue
             if record.get("settings_key") != self.settings.key() or record.get("key") != path.stem:
                 warnings.warn(f"{path}: a point of other settings or another key; left out", stacklevel=2)
                 continue
@@ -334,18 +370,31 @@ class SweepStore:
         return sweep_dataset(list(self.records().values()), self.settings)
 
     def write_view(self) -> xr.Dataset:
-        """Rebuild the zarr view in the store from the point files; returns it."""
-        import zarr
-
+        """Rebuild the zarr view in the store from the point files; returns it. The new view is
+        written aside (``.view-new-*``) and swapped in by renames, so that a failure or a kill
+        while writing leaves the previous view whole (stale folders go at the next rebuild)."""
         ds = self.view()
-        with warnings.catch_warnings():
-            # zarr: the manifest and points/ are not zarr nodes; strings and consolidated metadata
-            # are not in the v3 spec yet. Consolidated metadata keeps readers from listing the folder.
-            warnings.simplefilter("ignore", category=UserWarning)
-            group = zarr.open_group(self.path, mode="a")
-            for name in list(group.array_keys()):
-                del group[name]
-            ds.to_zarr(self.path, mode="a", consolidated=True)
+        for stale in self.path.glob(".view-*"):
+            shutil.rmtree(stale, ignore_errors=True)
+        staging = Path(tempfile.mkdtemp(prefix=".view-new-", dir=self.path))
+        trash = self.path / f".view-old-{staging.name[len('.view-new-'):]}"
+        try:
+            with warnings.catch_warnings():
+                # zarr: strings and consolidated metadata are not in the v3 spec yet. Consolidated
+                # metadata keeps readers from listing the folder.
+                warnings.simplefilter("ignore", category=UserWarning)
+                ds.to_zarr(staging, mode="w", consolidated=True)
+            trash.mkdir()
+            for entry in self.path.iterdir():
+                if entry.name not in (MANIFEST, POINTS, "zarr.json") and not entry.name.startswith("."):
+                    os.replace(entry, trash / entry.name)
+            for entry in staging.iterdir():
+                if entry.name != "zarr.json":
+                    os.replace(entry, self.path / entry.name)
+            os.replace(staging / "zarr.json", self.path / "zarr.json")
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+            shutil.rmtree(trash, ignore_errors=True)
         return ds
 
 
@@ -562,7 +611,12 @@ class DaskExecutor:
 
     def __init__(self, address: str, timeout: float = 30.0):
         from distributed import Client
+        from distributed.comm import parse_address
+        from distributed.comm.registry import backends
 
+        scheme = parse_address(address, strict=False)[0] if "://" in address else "tcp"
+        if scheme not in backends:
+            raise ParameterError(f"--scheduler {address}: unknown address scheme {scheme!r}; allowed: {', '.join(sorted(backends))}")
         try:
             self.client = Client(address, timeout=timeout, set_as_default=False)
         except (OSError, ValueError) as exc:
