@@ -17,8 +17,8 @@ import pytest
 import xarray as xr
 
 import shapeflow as sf
-from shapeflow.coefficients import Expression, ExpressionError, Profiles
-from shapeflow.io import ENGINE, FileFormatError, checksum
+from shapeflow.model.coefficients import Expression, ExpressionError, Profiles
+from shapeflow.io.runfile import ENGINE, FileFormatError, checksum
 
 #: A tiny, fast run (N = 20, a few steps).
 TINY = ["--n", "20", "--t-end", "0.002", "--n-out", "4", "--quiet"]
@@ -294,7 +294,7 @@ def test_a_store_path_that_is_a_file_is_refused(tmp_path):
 
 @pytest.mark.parametrize("body", ["[]", "{}", '{"key": "x"}', '{"key": "KEY", "settings_key": "SKEY"}'])
 def test_damaged_point_files_are_reported_and_recomputed(tmp_path, body):
-    from shapeflow.sweep import SweepSettings, SweepStore
+    from shapeflow.sweep.driver import SweepSettings, SweepStore
 
     settings = SweepSettings(t_end=0.05, n=20, n_out=50)
     store = SweepStore(tmp_path / "s.zarr", settings)
@@ -306,7 +306,7 @@ def test_damaged_point_files_are_reported_and_recomputed(tmp_path, body):
 
 
 def test_the_zarr_view_is_rebuilt_atomically(tmp_path, monkeypatch):
-    from shapeflow.sweep import InlineExecutor, SweepSettings, SweepStore, grid_points, run_sweep
+    from shapeflow.sweep.driver import InlineExecutor, SweepSettings, SweepStore, grid_points, run_sweep
 
     settings = SweepSettings(t_end=0.05, n=20, n_out=50)
     store = SweepStore(tmp_path / "s.zarr", settings)
@@ -373,8 +373,8 @@ def test_missing_files_have_one_form(tmp_path):
 PEAK_SCRIPT = """
 import resource, sys
 import shapeflow as sf
-from shapeflow.cli import main
-from shapeflow.io import trajectory_bytes
+from shapeflow.cli.main import main
+from shapeflow.io.runfile import trajectory_bytes
 sf.simulate(sf.Params(alpha=50.0), 1e-6, n_out=2, grid=sf.Grid(20))  # compile and warm up
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 n, n_out, out = sys.argv[1:]
@@ -404,7 +404,7 @@ def test_memory_estimate_matches_the_measured_peak(tmp_path):
 HEAVY = ("numpy", "scipy", "xarray", "numba", "matplotlib", "h5netcdf", "pandas")
 IMPORTS = """
 import sys
-from shapeflow.cli import main
+from shapeflow.cli.main import main
 sys.argv = ["shapeflow", *sys.argv[1:]]
 try:
     main()
@@ -422,14 +422,14 @@ def test_help_version_and_usage_errors_do_not_import_the_numerical_stack(args):
 
 def test_python_m_shapeflow_and_the_public_api_still_work():
     assert shapeflow("--version").stdout.strip() == f"shapeflow {sf.__version__}"
-    assert sf.Params is not None and sf.simulate is not None and sf.io.params_of is not None
+    assert sf.Params is not None and sf.simulate is not None and sf.io.runfile.params_of is not None
 
 
 def test_reproduce_prints_the_numbers_table(monkeypatch, tmp_path):
     from typer.testing import CliRunner
 
-    from shapeflow import reproduce
-    from shapeflow.cli import app
+    from shapeflow.paper import reproduce
+    from shapeflow.cli.main import app
 
     rows = [
         reproduce.Row("alpha_c", "SM", "4 pi^2", 39.478, 39.4784176, 1.06e-5, "1e-4", "ok"),
@@ -461,14 +461,14 @@ def test_help_texts_are_clean_and_show_defaults():
 def test_negative_activities_are_accepted(tmp_path):
     done = shapeflow("run", "--alpha", "-30", "--beta", "-2", *TINY, "--out", tmp_path / "r.nc")
     assert done.returncode == 0, done.stderr
-    assert sf.io.params_of(sf.load(tmp_path / "r.nc")).alpha == -30.0
+    assert sf.io.runfile.params_of(sf.load(tmp_path / "r.nc")).alpha == -30.0
 
 
 def test_docstrings_explain_units_defaults_and_dims():
     doc = sf.simulate.__doc__
     for word in ("[T]", "Grid(100)", "200", "dims", "(t, u, component)"):
         assert word in doc, word
-    from shapeflow import io
+    from shapeflow.io import runfile as io
 
     assert "``unknown``" in io.__doc__ and "``step``" in io.__doc__
 

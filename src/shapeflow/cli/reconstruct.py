@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from .cli_common import OVERWRITE_HELP, check_output
+from shapeflow.cli.common import OVERWRITE_HELP, check_output
 
 
 class Scheme(str, Enum):

@@ -78,17 +78,29 @@ def simulate(
     should_stop: Callable[[], str | None] | None = None,
     profiles: Profiles | Mapping[str, Spec] | None = None,
 ) -> xr.Dataset:
-    """Integrate the shape-space system from t = 0 to ``t_end`` and return the trajectory.
+    """Integrate the shape-space system from t = 0 to ``t_end`` [T] and return the trajectory.
 
-    params: physical parameters; grid: default ``Grid(100)``; settings: solver settings;
-    y0: initial condition ("paper", "random" with ``seed``, a pair (h, Pi) of node arrays or
-    callables of u, or an interior state array from :mod:`shapeflow.model.initial`); outputs at ``n_out`` intervals or spacing ``dt_out``.
-    checkpoint(partial Dataset) is called every ``checkpoint_every`` [T] of simulated time;
-    should_stop() -> reason or None is polled after each output. profiles: coefficients that
-    vary along the rod or in time, {field: number | (N+1,) array | f(u, t) | expression}
-    (see :mod:`shapeflow.model.coefficients`); they override the same fields of ``params``.
-    Returns an xarray Dataset (see :mod:`shapeflow.io.runfile`). When the run stops early raises
-    :class:`SolverFailure` whose ``.dataset`` holds the partial trajectory.
+    Units are the paper's: lengths in L, times in T = gT L^4 / kR_perp (DESIGN section 1).
+
+    params: physical parameters (:class:`~shapeflow.model.params.Params`; activities of either sign);
+    t_end: final time [T], finite and > 0;
+    n_out: output intervals (default 200, i.e. 201 frames) or ``dt_out``: output spacing [T];
+    grid: default ``Grid(100)`` (N = 100 uniform intervals); settings: default
+    ``SolverSettings()`` (RODAS5, rtol 1e-6, atol 1e-9);
+    y0: initial condition, default "paper" (eps0 = 1e-3), or "random" with ``seed`` (>= 0,
+    default 0), a pair (h, Pi) of node arrays (N+1, 3) or callables of u, or an interior state
+    array from :mod:`shapeflow.model.initial`;
+    progress(t [T]) is called as the run advances; checkpoint(partial Dataset) every
+    ``checkpoint_every`` [T] of simulated time; should_stop() -> reason or None is polled during
+    the run; profiles: coefficients that vary along the rod or in time,
+    {field: number | (N+1,) array | f(u [L], t [T]) | expression} (see
+    :mod:`shapeflow.model.coefficients`), overriding the same fields of ``params``.
+
+    Returns an xarray Dataset (layout in :mod:`shapeflow.io.runfile`) with dims
+    ``t`` (n_out + 1 frames), ``u`` (N + 1 nodes), ``component`` (3), ``unknown`` (6 (N - 1),
+    the solver state) and ``step`` (accepted steps): h, Pi, v, Omega (t, u, component) in
+    1, 1/L, L/T, 1/T; kappa (t, u) [1/L]; state (unknown,); t_step (step,) [T]. When the run
+    stops early raises :class:`SolverFailure` whose ``.dataset`` holds the partial trajectory.
     """
     grid = Grid() if grid is None else grid
     settings = SolverSettings() if settings is None else settings
