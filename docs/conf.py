@@ -7,9 +7,27 @@ scripts (``*.py``) executed by MyST-NB at build time.
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
 from pathlib import Path
+
+# Quiet build: the tutorials' kernels do not warn about frozen modules and the debugger, and
+# MyST does not print its whole configuration at every build.
+os.environ.setdefault("PYDEVD_DISABLE_FILE_VALIDATION", "1")
+os.environ.setdefault("JUPYTER_PLATFORM_DIRS", "1")
+
+
+class _NoConfigDump(logging.Filter):
+    """Drop the 'myst vX: MdParserConfig(...)' and 'myst-nb vX: NbParserConfig(...)' lines."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "ParserConfig(" not in str(record.msg)
+
+
+def setup(app) -> None:  # noqa: ANN001 -- sphinx's application
+    for handler in logging.getLogger("sphinx").handlers:
+        handler.addFilter(_NoConfigDump())
 
 DOCS = Path(__file__).resolve().parent
 sys.path.insert(0, str(DOCS / "_ext"))

@@ -29,11 +29,12 @@ def fail(message: str, code: int = EXIT_REFUSED) -> None:
 
 def refuse_bad_input(command: F) -> F:
     """Turn a ParameterError or FileFormatError raised by a command into a clean refusal (exit 2)."""
-    from shapeflow.io.runfile import FileFormatError
-    from shapeflow.model.params import ParameterError
 
     @functools.wraps(command)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
+        from shapeflow.io.runfile import FileFormatError
+        from shapeflow.model.params import ParameterError
+
         try:
             return command(*args, **kwargs)
         except (ParameterError, FileFormatError) as exc:

@@ -135,7 +135,7 @@ def _given(ctx: typer.Context, names: tuple[str, ...]) -> list[str]:
     return [name for name, source in sources.items() if source is not None and source.name != "DEFAULT"]
 
 
-#: Most output intervals of a run (as :func:`shapeflow.integrate.output_times`).
+#: Most output intervals of a run (as :func:`shapeflow.numerics.stepping.output_times`).
 MAX_OUTPUTS = 10_000_000
 
 

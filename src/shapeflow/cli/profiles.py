@@ -10,23 +10,19 @@ from __future__ import annotations
 import json
 from typing import Annotated
 
-import numpy as np
 import typer
 
 from shapeflow.cli.common import refuse_bad_input
-from shapeflow.model.params import ACTIVITIES
-from shapeflow.solve.stability import MAX_SIZE, MIN_SIZE, second_resolution
-from shapeflow.solve.stability_profiles import (
-    DEFAULT_SIZE,
-    profile_spectrum,
-    profile_threshold,
-)
+from shapeflow.cli.defaults import MAX_SIZE, MIN_SIZE
+from shapeflow.cli.defaults import PROFILE_SIZE as DEFAULT_SIZE
 
 Coefficient = Annotated[str | None, typer.Option(help="A number or an expression in u, t (e.g. '60*step(u-0.5)').")]
 
 
 def _scaled(profiles: dict[str, str], scale: float) -> dict[str, str]:
     """The activity profiles multiplied by ``scale`` (stiffness and drag unchanged)."""
+    from shapeflow.model.params import ACTIVITIES
+
     return {name: f"{float(scale)!r}*({text})" if name in ACTIVITIES else text for name, text in profiles.items()}
 
 
@@ -50,6 +46,11 @@ def profile(
 ) -> None:
     """Leading eigenvalues zeta [1/T] of the straight rod linearised on the slow manifold with
     alpha(u), beta(u), delta(u), eps(u), kR_perp(u), gT(u), each with its change at a second size."""
+    import numpy as np
+
+    from shapeflow.solve.stability import second_resolution
+    from shapeflow.solve.stability_profiles import profile_spectrum, profile_threshold
+
     given = {"alpha": alpha, "beta": beta, "delta": delta, "eps": eps, "kR_perp": kR_perp, "gT": gT}
     profiles = {name: text for name, text in given.items() if text is not None}
     zeta = profile_spectrum(profiles, size=size, k=k, t=time)

@@ -10,13 +10,11 @@ import json
 from pathlib import Path
 from typing import Annotated, Any
 
-import numpy as np
 import typer
 
 from shapeflow.cli.common import OVERWRITE_HELP, check_output, refuse_bad_input
-from shapeflow.model.params import ParameterError
-from shapeflow.solve import stability
-from shapeflow.solve.stability import DEFAULT_SIZE
+from shapeflow.cli.defaults import MAX_SIZE, MIN_SIZE
+from shapeflow.cli.defaults import STABILITY_SIZE as DEFAULT_SIZE
 
 app = typer.Typer(
     help="Linear stability of the straight rod: spectra of L = -d4 - mu d3 - nu d2, thresholds, "
@@ -26,7 +24,7 @@ app = typer.Typer(
     add_completion=False,
 )
 
-Size = Annotated[int, typer.Option(help=f"Galerkin basis size ({stability.MIN_SIZE}..{stability.MAX_SIZE}).")]
+Size = Annotated[int, typer.Option(help=f"Galerkin basis size ({MIN_SIZE}..{MAX_SIZE}).")]
 Json = Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")]
 
 
@@ -47,6 +45,11 @@ def spectrum(
 ) -> None:
     """Leading eigenvalues zeta [1/T] of L (mu = beta + i delta, nu = alpha - i eps), each checked
     against a second resolution."""
+    import numpy as np
+
+    from shapeflow.model.params import ParameterError
+    from shapeflow.solve import stability
+
     mu, nu = stability.complex_activities(alpha, beta, delta, eps)
     try:
         with np.errstate(all="ignore"):
@@ -83,6 +86,8 @@ def spectrum(
 def thresholds(size: Size = DEFAULT_SIZE, as_json: Json = False) -> None:
     """alpha_c, alpha_S, delta_c and the U-mode alphas by root finding on the spectrum, against the
     SM's characteristic equations."""
+    from shapeflow.solve import stability
+
     numeric = stability.thresholds(size).as_dict()
     analytic = stability.analytic_thresholds().as_dict()
     data = {**numeric, "analytic": analytic}
@@ -100,6 +105,8 @@ def thresholds(size: Size = DEFAULT_SIZE, as_json: Json = False) -> None:
 def exceptional_point(size: Size = DEFAULT_SIZE, as_json: Json = False) -> None:
     """The critical exceptional point in the (alpha, beta) plane (delta = eps = 0) where the two
     leading eigenvalues vanish together."""
+    from shapeflow.solve import stability
+
     ep = stability.exceptional_point(size)
     table = [
         f"alpha = {ep.alpha:.12g}",
@@ -119,6 +126,8 @@ def hopf(
     as_json: Json = False,
 ) -> None:
     """The first Hopf point in alpha at fixed beta (delta = eps = 0): alpha and the frequency omega [1/T]."""
+    from shapeflow.solve import stability
+
     point = stability.hopf_point(beta, size, alpha_max)
     _emit(
         as_json,
@@ -138,6 +147,8 @@ def boundaries(
     as_json: Json = False,
 ) -> None:
     """Stability boundaries in the (alpha, beta) plane at delta = eps = 0 (paper Fig. 3(g))."""
+    from shapeflow.solve import stability
+
     if out is not None:
         check_output(out, overwrite)
     result = stability.stability_boundaries(size, stability.Box(alpha_max, beta_max))
@@ -164,6 +175,8 @@ def figures(
     as_json: Json = False,
 ) -> None:
     """Write Figs. 2(e), 2(i), 3(d) and 3(g) (linear stability) as PNGs."""
+    from shapeflow.solve import stability
+
     from shapeflow.viz.stability_plots import stability_figures
 
     paths = [str(p) for p in stability_figures(out, size)]

@@ -14,16 +14,15 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any, Optional, TypeVar
 
-import numpy as np
 import typer
 
 from shapeflow.cli.common import EXIT_SOLVER, OVERWRITE_HELP, check_output, fail, refuse_bad_input
+from shapeflow.cli.defaults import SHAPES, STEADY_SIZE
 from shapeflow.model.params import ParameterError, Params
-from shapeflow.solve import steady
 
 F = TypeVar("F", bound=Callable[..., Any])
 
-Shape = Annotated[str, typer.Option(help=f"Steady shape: {', '.join(steady.SHAPES)} (U in alpha, hairpin in delta).")]
+Shape = Annotated[str, typer.Option(help=f"Steady shape: {', '.join(SHAPES)} (U in alpha, hairpin in delta).")]
 Model = Annotated[str, typer.Option(help="full (six-field model on the grid) or filament (Chebyshev BVP).")]
 Intervals = Annotated[int, typer.Option(help="Grid intervals N of the full model.")]
 Size = Annotated[int, typer.Option(help="Chebyshev intervals of the filament model.")]
@@ -39,6 +38,8 @@ def _guarded(command: F) -> F:
 
     @functools.wraps(command)
     def run(*args: Any, **kwargs: Any) -> Any:
+        from shapeflow.solve import steady
+
         try:
             return command(*args, **kwargs)
         except (steady.ConvergenceError, steady.NoSteadyShape) as error:
@@ -49,6 +50,8 @@ def _guarded(command: F) -> F:
 
 def _params(shape: str, alpha: float | None, delta: float | None) -> Params:
     """The shape's preset with its parameter (alpha for u, delta for hairpin) overridden."""
+    from shapeflow.solve import steady
+
     if shape not in steady.SHAPES:
         raise ParameterError(f"shape={shape!r}; allowed: {', '.join(steady.SHAPES)}")
     own = steady.SHAPES[shape][0]
@@ -87,7 +90,7 @@ def steady_command(
     delta: Annotated[Optional[float], typer.Option(help="delta [kR_perp/L] (shape hairpin; default 10).")] = None,
     model: Model = "full",
     n: Intervals = 100,
-    size: Size = steady.DEFAULT_SIZE,
+    size: Size = STEADY_SIZE,
     start: Annotated[Optional[Path], typer.Option(help="Start Newton from the last frame of this run file.")] = None,
     stability: Annotated[bool, typer.Option(help="Compute the leading eigenvalues.")] = True,
     as_json: Json = False,
@@ -96,6 +99,7 @@ def steady_command(
     shape dynamics, reached along its branch from the straight rod's threshold or from --start."""
     if ctx.invoked_subcommand is not None:
         return
+    from shapeflow.solve import steady
     from shapeflow.io.runfile import load
 
     run = load(start) if start is not None else None  # a missing or foreign file: exit 2
@@ -127,7 +131,7 @@ def continue_command(
     delta: Annotated[Optional[str], typer.Option(help="delta range START:END (shape hairpin), e.g. 10:5.")] = None,
     model: Model = "full",
     n: Intervals = 100,
-    size: Size = steady.DEFAULT_SIZE,
+    size: Size = STEADY_SIZE,
     ds: Annotated[float, typer.Option(help="First continuation step (L2 norm of dPi, plus d parameter).")] = 0.1,
     ds_max: Annotated[float, typer.Option(help="Largest continuation step.")] = 1.0,
     max_points: Annotated[int, typer.Option(help="Most points on the branch.")] = 200,
@@ -139,7 +143,10 @@ def continue_command(
 ) -> None:
     """Trace the shape's branch from START to END of its parameter's range (pseudo-arclength,
     stability of every point, folds / branch points / Hopf points detected) and write it."""
+    import numpy as np
+
     from shapeflow.io.runfile import save
+    from shapeflow.solve import steady
 
     check_steps(ds, ds_max, max_points)
     out = check_output(out, overwrite)

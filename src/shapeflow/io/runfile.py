@@ -356,7 +356,7 @@ def _check_metadata(ds: xr.Dataset, path: Path) -> None:
 
 def extend_schedule(ds: xr.Dataset, t_end: float) -> xr.Dataset:
     """The run ``ds`` (interrupted or complete) with its output schedule extended to a later
-    ``t_end`` [T] at the same output interval, ready for :func:`shapeflow.simulate.resume`.
+    ``t_end`` [T] at the same output interval, ready for :func:`shapeflow.solve.simulate.resume`.
     The stored frames must be the first frames of the new schedule exactly (ParameterError if
     ``t_end`` is earlier or not a whole number of output intervals)."""
     config = config_of(ds)

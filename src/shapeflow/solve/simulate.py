@@ -49,7 +49,7 @@ def initial_state(
     return np.asarray(ic, dtype=float)
 
 
-#: Largest in-memory trajectory accepted [bytes] (its measured peak, :func:`shapeflow.io.trajectory_bytes`).
+#: Largest in-memory trajectory accepted [bytes] (its measured peak, :func:`shapeflow.io.runfile.trajectory_bytes`).
 MAX_TRAJECTORY_BYTES = 8e9
 
 
