@@ -55,6 +55,8 @@ def spectrum(
         with np.errstate(all="ignore"):
             result = stability.converged_spectrum(mu, nu, k=k, size=size)
         finite = bool(np.all(np.isfinite(result.zeta)) and np.all(np.isfinite(result.error)))
+    except ParameterError:
+        raise
     except (ValueError, np.linalg.LinAlgError):  # a matrix with inf or NaN entries
         finite = False
     if not finite:
