@@ -22,7 +22,7 @@ class _NoConfigDump(logging.Filter):
     """Drop the 'myst vX: MdParserConfig(...)' and 'myst-nb vX: NbParserConfig(...)' lines."""
 
     def filter(self, record: logging.LogRecord) -> bool:
-        return "ParserConfig(" not in str(record.msg)
+        return "ParserConfig(" not in record.getMessage()
 
 
 def setup(app) -> None:  # noqa: ANN001 -- sphinx's application

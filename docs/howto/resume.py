@@ -25,11 +25,17 @@
 # # ... Ctrl-C (or SIGTERM): the frames so far are written to lc.nc, flagged "interrupted",
 # #     and the exit code is 130 (143 for SIGTERM)
 # shapeflow run --resume lc.nc          # continues to t = 0.5 and rewrites lc.nc
+# shapeflow run --resume lc.nc --t-end 1.0   # a finished (or stopped) run goes on to t = 1.0
 # ```
 #
 # `--checkpoint-every DT` also writes the file every DT of simulated time while running, so a
-# run killed with `kill -9` loses at most DT. The file defines the run: `--resume` refuses
-# `--preset` or activities beside it. The same, from Python:
+# run killed with `kill -9` loses at most DT (its temporary file is removed by the next write).
+# The file defines the run: `--resume` refuses, by name, every option the file fixes (`--preset`,
+# the activities, `--profile`, `--n`, `--spacing`, `--rtol`, `--atol`, `--method`, `--n-out`,
+# `--dt-out`, `--ic`, `--seed`, `--max-steps`); a later `--t-end` extends the run at the same
+# output interval (it must be a whole number of intervals). The file's checksum covers its
+# metadata too: an edited parameter is refused, never run. `--resume` rewrites its own file;
+# another existing `--out` needs `--overwrite`. The same, from Python:
 
 # %%
 import tempfile

@@ -18,16 +18,9 @@ from shapeflow.cli import stability as cli_stability
 from shapeflow.cli import steady as cli_steady
 from shapeflow.cli import sweep as cli_sweep
 from shapeflow.cli import viz as cli_viz
-from shapeflow.cli.common import EXIT_SOLVER, OVERWRITE_HELP, check_output, fail, refuse_bad_input
+from shapeflow.cli.common import EXIT_SOLVER, OVERWRITE_HELP, SIGNS, check_output, fail, refuse_bad_input
 from shapeflow.model.params import PRESETS, ParameterError
 
-#: Sign conventions of the activities (DESIGN section 1): either sign is physical.
-SIGNS = {
-    "alpha": "f = e1 x (alpha Pi + ...); negative values are physical (the opposite force) and accepted",
-    "beta": "m = ... + beta e1 x (Pi x e1); negative values are physical (the opposite polarity) and accepted",
-    "delta": "m = e1 x (delta Pi + ...); negative values are physical (the opposite handedness) and accepted",
-    "eps": "f = ... + eps e1 x (Pi x e1); negative values are physical (the opposite handedness) and accepted",
-}
 NUMBER_OR_EXPRESSION = "A number or an expression in u [L], t [T]."
 
 app = typer.Typer(

@@ -12,7 +12,7 @@ from typing import Annotated, Any
 
 import typer
 
-from shapeflow.cli.common import OVERWRITE_HELP, check_output, refuse_bad_input
+from shapeflow.cli.common import OVERWRITE_HELP, SIGNS, check_output, refuse_bad_input
 from shapeflow.cli.defaults import MAX_SIZE, MIN_SIZE
 from shapeflow.cli.defaults import STABILITY_SIZE as DEFAULT_SIZE
 
@@ -20,6 +20,7 @@ app = typer.Typer(
     help="Linear stability of the straight rod: spectra of L = -d4 - mu d3 - nu d2, thresholds, "
     "exceptional point, Hopf points and the (alpha, beta) stability boundaries.",
     no_args_is_help=True,
+    rich_markup_mode=None,
     pretty_exceptions_enable=False,
     add_completion=False,
 )
@@ -35,10 +36,10 @@ def _emit(as_json: bool, data: dict[str, Any], table: list[str]) -> None:
 @app.command()
 @refuse_bad_input
 def spectrum(
-    alpha: Annotated[float, typer.Option(help="Apolar achiral active force alpha [kR_perp/L^2].")] = 0.0,
-    beta: Annotated[float, typer.Option(help="Polar achiral active torque beta [kR_perp/L].")] = 0.0,
-    delta: Annotated[float, typer.Option(help="Apolar chiral active torque delta [kR_perp/L].")] = 0.0,
-    eps: Annotated[float, typer.Option(help="Polar chiral active force eps [kR_perp/L^2].")] = 0.0,
+    alpha: Annotated[float, typer.Option(help="Apolar achiral active force alpha [kR_perp/L^2]; " + SIGNS["alpha"] + ".")] = 0.0,
+    beta: Annotated[float, typer.Option(help="Polar achiral active torque beta [kR_perp/L]; " + SIGNS["beta"] + ".")] = 0.0,
+    delta: Annotated[float, typer.Option(help="Apolar chiral active torque delta [kR_perp/L]; " + SIGNS["delta"] + ".")] = 0.0,
+    eps: Annotated[float, typer.Option(help="Polar chiral active force eps [kR_perp/L^2]; " + SIGNS["eps"] + ".")] = 0.0,
     k: Annotated[int, typer.Option(help="Number of leading eigenvalues (>= 1, at most the resolved ones).")] = 6,
     size: Size = DEFAULT_SIZE,
     as_json: Json = False,

@@ -187,7 +187,7 @@ def continue_command(
 
 def register(app: typer.Typer) -> None:
     """Add ``steady`` (with its ``figures`` subcommand) and ``continue`` to ``app``."""
-    group = typer.Typer(help="Steady shapes: fixed points of the shape dynamics.", add_completion=False)
+    group = typer.Typer(help="Steady shapes: fixed points of the shape dynamics.", add_completion=False, rich_markup_mode=None)
     group.callback(invoke_without_command=True)(_guarded(steady_command))
     group.command("figures")(_guarded(figures_command))
     app.add_typer(group, name="steady")
