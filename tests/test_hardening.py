@@ -262,6 +262,11 @@ def test_profile_option_errors_name_the_profile(tmp_path):
     refused(shapeflow("run", "--profile", "gR=abc", *TINY, "--out", tmp_path / "r.nc"), "--profile gR:", "'abc'")
 
 
+def test_stability_profile_errors_name_the_option():
+    refused(shapeflow("stability", "profile", "--alpha", "60*stp(u)"), "--alpha:", "'stp'")
+    refused(shapeflow("stability", "profile", "--kR-perp", "1 + max(u, 1, u)"), "--kR-perp:", "max takes 2")
+
+
 def test_both_an_activity_expression_and_its_profile_are_refused(tmp_path):
     for value in ("50 + u", "50"):
         done = shapeflow("run", "--alpha", value, "--profile", "alpha=60*u", *TINY, "--out", tmp_path / "r.nc")

@@ -43,6 +43,18 @@ def refuse_bad_input(command: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
+def parse_expression(option: str, text: str):
+    """``text`` parsed as an expression (:class:`~shapeflow.model.coefficients.Expression`); a
+    bad one is refused naming ``option`` (ParameterError, exit 2), e.g. "--alpha: unknown name 'abc'"."""
+    from shapeflow.model.coefficients import Expression, ExpressionError
+    from shapeflow.model.params import ParameterError
+
+    try:
+        return Expression.parse(text)
+    except ExpressionError as exc:
+        raise ParameterError(f"{option}: {exc}") from None
+
+
 def check_output(path: Path, overwrite: bool = False, option: str = "--out", own: Path | None = None) -> Path:
     """Refuse a destination file before any work (ParameterError, exit 2): a directory, a folder
     that does not exist or cannot be written (probed by creating a file there), or an existing

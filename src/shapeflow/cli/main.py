@@ -18,7 +18,15 @@ from shapeflow.cli import stability as cli_stability
 from shapeflow.cli import steady as cli_steady
 from shapeflow.cli import sweep as cli_sweep
 from shapeflow.cli import viz as cli_viz
-from shapeflow.cli.common import EXIT_SOLVER, OVERWRITE_HELP, SIGNS, check_output, fail, refuse_bad_input
+from shapeflow.cli.common import (
+    EXIT_SOLVER,
+    OVERWRITE_HELP,
+    SIGNS,
+    check_output,
+    fail,
+    parse_expression,
+    refuse_bad_input,
+)
 from shapeflow.model.params import PRESETS, ParameterError
 
 NUMBER_OR_EXPRESSION = "A number or an expression in u [L], t [T]."
@@ -78,16 +86,6 @@ def _progress_bar(t_end: float, quiet: bool):
     return bar()
 
 
-def _expression(option: str, text: str):
-    """``text`` parsed as an expression; a bad one is refused naming ``option`` (exit 2)."""
-    from shapeflow.model.coefficients import Expression, ExpressionError
-
-    try:
-        return Expression.parse(text)
-    except ExpressionError as exc:
-        raise ParameterError(f"{option}: {exc}") from None
-
-
 def _split_activities(activities: dict[str, str | None], profile: list[str]) -> tuple[dict[str, float], dict[str, object]]:
     """Numbers become parameters, anything else an expression profile; NAME=EXPR adds profiles.
     Expressions are parsed here (errors name the option); a field given twice is refused."""
@@ -98,7 +96,7 @@ def _split_activities(activities: dict[str, str | None], profile: list[str]) -> 
         try:
             numbers[name] = float(text)
         except ValueError:
-            profiles[name] = _expression(f"--{name}", text)
+            profiles[name] = parse_expression(f"--{name}", text)
             continue
         if not math.isfinite(numbers[name]):
             shown = text if len(text) <= 24 else f"{text[:12]}... ({len(text)} characters)"
@@ -111,7 +109,7 @@ def _split_activities(activities: dict[str, str | None], profile: list[str]) -> 
         if name in numbers or name in profiles:
             given = f"--{name}" if name in activities and activities[name] is not None else f"--profile {name}=..."
             raise ParameterError(f"{given} and --profile {name}=...: both set {name}; give one of them")
-        profiles[name] = _expression(f"--profile {name}", text)
+        profiles[name] = parse_expression(f"--profile {name}", text)
     return numbers, profiles
 
 

@@ -12,7 +12,7 @@ from typing import Annotated
 
 import typer
 
-from shapeflow.cli.common import refuse_bad_input
+from shapeflow.cli.common import parse_expression, refuse_bad_input
 from shapeflow.cli.defaults import MAX_SIZE, MIN_SIZE
 from shapeflow.cli.defaults import PROFILE_SIZE as DEFAULT_SIZE
 
@@ -53,6 +53,11 @@ def profile(
 
     given = {"alpha": alpha, "beta": beta, "delta": delta, "eps": eps, "kR_perp": kR_perp, "gT": gT}
     profiles = {name: text for name, text in given.items() if text is not None}
+    for name, text in profiles.items():
+        try:
+            float(text)
+        except ValueError:
+            parse_expression(f"--{name.replace('_', '-')}", text)  # refused here, naming the option
     zeta = profile_spectrum(profiles, size=size, k=k, t=time)
     check = profile_spectrum(profiles, size=second_resolution(size), k=min(2 * k, second_resolution(size)), t=time)
     change = [float(np.min(np.abs(check - z)) / max(1.0, abs(z))) for z in zeta]
