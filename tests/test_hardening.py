@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import stat
 import subprocess
 import sys
@@ -180,14 +181,17 @@ def test_other_outputs_are_checked_and_not_replaced(tmp_path):
 def test_files_respect_the_umask_and_stale_temporary_files_go(tmp_path):
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
-    stale = tmp_path / f".run.nc.{dead.pid}.stale.tmp"
+    host = socket.gethostname().replace(".", "_")
+    stale = tmp_path / f".run.nc.{host}-{dead.pid}.stale.tmp"
+    elsewhere = tmp_path / f".run.nc.{host}x-{dead.pid}.other.tmp"  # another host's: left alone
+    elsewhere.write_text("another host is writing")
     stale.write_text("left by a kill -9")
     out = tmp_path / "run.nc"
     done = shapeflow("run", *TINY, "--out", out, preexec_fn=lambda: os.umask(0o022))
     assert done.returncode == 0, done.stderr
     assert stat.S_IMODE(out.stat().st_mode) == 0o644
-    assert not stale.exists()
-    assert [p.name for p in tmp_path.iterdir()] == ["run.nc"]
+    assert not stale.exists() and elsewhere.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["run.nc", elsewhere.name])
 
 
 # -- resume with other flags ---------------------------------------------------------------
@@ -434,6 +438,7 @@ def test_help_defaults_mirror_the_numerical_modules():
     )  # fmt: skip
     assert defaults.PROFILE_SIZE == stability_profiles.DEFAULT_SIZE
     assert (defaults.STEADY_SIZE, defaults.SHAPES) == (steady.DEFAULT_SIZE, tuple(steady.SHAPES))
+    assert defaults.METHOD == sf.SolverSettings().method
 
 
 def test_python_m_shapeflow_and_the_public_api_still_work():

@@ -7,3 +7,4 @@ STABILITY_SIZE = 40  #: shapeflow.solve.stability.DEFAULT_SIZE
 PROFILE_SIZE = 64  #: shapeflow.solve.stability_profiles.DEFAULT_SIZE
 STEADY_SIZE = 32  #: shapeflow.solve.steady.DEFAULT_SIZE (Chebyshev intervals of the filament model)
 SHAPES = ("u", "hairpin")  #: the keys of shapeflow.solve.steady.SHAPES
+METHOD = "rodas5"  #: shapeflow.numerics.stepping.SolverSettings().method (the default time stepper)

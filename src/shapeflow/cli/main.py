@@ -27,6 +27,7 @@ from shapeflow.cli.common import (
     parse_expression,
     refuse_bad_input,
 )
+from shapeflow.cli.defaults import METHOD
 from shapeflow.model.params import PRESETS, ParameterError
 
 NUMBER_OR_EXPRESSION = "A number or an expression in u [L], t [T]."
@@ -167,7 +168,7 @@ def run(
     rtol: Annotated[float, typer.Option(help="Relative tolerance.")] = 1e-6,
     atol: Annotated[float, typer.Option(help="Absolute tolerance.")] = 1e-9,
     method: Annotated[
-        Optional[str], typer.Option(help="Time stepper: rodas5 (order 5) or rodas4 (order 4) [default: rodas5].")
+        Optional[str], typer.Option(help=f"Time stepper: rodas5 (order 5) or rodas4 (order 4) [default: {METHOD}].")
     ] = None,
     t_end: Annotated[float, typer.Option(help="Final time [T]; with --resume a later one extends the run.")] = 0.5,
     n_out: Annotated[Optional[int], typer.Option(help="Number of output intervals [default: 200].")] = None,

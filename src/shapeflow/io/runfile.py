@@ -252,11 +252,17 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+def _writer_tag() -> str:
+    """HOST-PID of this process, as it appears in its temporary files' names."""
+    return f"{socket.gethostname().replace('.', '_')}-{os.getpid()}"
+
+
 def remove_stale_temporaries(path: Path) -> None:
-    """Delete the temporary files of :func:`write_atomic` for ``path`` whose writer process is
-    gone (a kill -9 leaves them behind)."""
-    for tmp in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
-        pid = tmp.name[len(path.name) + 2 :].split(".", 1)[0]
+    """Delete the temporary files of :func:`write_atomic` for ``path`` written on this host by a
+    process that is gone (a kill -9 leaves them behind); other hosts' files are left alone."""
+    host = _writer_tag().rsplit("-", 1)[0]
+    for tmp in path.parent.glob(f".{glob.escape(path.name)}.{glob.escape(host)}-*.tmp"):
+        pid = tmp.name[len(path.name) + len(host) + 3 :].split(".", 1)[0]
         if pid.isdigit() and int(pid) != os.getpid() and not _pid_alive(int(pid)):
             tmp.unlink(missing_ok=True)
 
@@ -269,13 +275,13 @@ def _umask() -> int:
 
 def write_atomic(path: str | os.PathLike, write: Callable[[str], None]) -> Path:
     """Write a file atomically: ``write(tmp)`` fills a temporary file in the same folder (named
-    ``.NAME.PID.XXXX.tmp``), which is fsync'ed, given the mode 0666 less the umask, and renamed
+    ``.NAME.HOST-PID.XXXX.tmp``), which is fsync'ed, given the mode 0666 less the umask, and renamed
     onto ``path`` (through a symlink: the link stays). Stale temporaries of dead writers go."""
     path = Path(path)
     if path.is_symlink():
         path = Path(os.path.realpath(path))
     remove_stale_temporaries(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{_writer_tag()}.", suffix=".tmp", dir=path.parent)
     try:
         os.fchmod(fd, 0o666 & ~_umask())
         os.close(fd)
