@@ -311,7 +311,8 @@ def test_damaged_point_files_are_reported_and_recomputed(tmp_path, body):
     store.point_path(key).write_text(body.replace("SKEY", settings.key()).replace("KEY", key))
     with pytest.warns(UserWarning, match=key):
         assert store.records() == {}
-    store.write_view()
+    with pytest.warns(UserWarning, match="damaged point file"):
+        assert store.write_view().sizes["point"] == 0
 
 
 def test_the_zarr_view_is_rebuilt_atomically(tmp_path, monkeypatch):
