@@ -24,8 +24,8 @@ the counters and timed kernels, against one banded LAPACK factorisation (dgbtrf)
 
 Writes ``benchmarks/results/work_precision.json`` and ``work_precision.png``. Usage::
 
-    python benchmarks/bench_work_precision.py            # full: ~1 h on 2 shared cores
-    python benchmarks/bench_work_precision.py --quick    # ~2 min: rtol 1e-4, 1e-6; one repeat; no scipy Radau
+    python benchmarks/bench_work_precision.py            # full: ~12 min on 2 shared cores
+    python benchmarks/bench_work_precision.py --quick    # ~1 min: rtol 1e-4, 1e-6; one repeat; no scipy Radau
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ from pathlib import Path
 
 import numpy as np
 from numba import njit
-from scipy.integrate import BDF, Radau
+from scipy.integrate import BDF, Radau, solve_ivp
 from scipy.interpolate import CubicSpline, PPoly
 
 import shapeflow as sf
@@ -152,8 +152,21 @@ def run_shapeflow(method: str) -> Callable:
     return run
 
 
+def _counting(cls: type) -> type:
+    """A subclass of a scipy OdeSolver that counts its (accepted) steps in ``.steps``."""
+
+    class Counting(cls):
+        steps = 0
+
+        def _step_impl(self):
+            type(self).steps += 1
+            return super()._step_impl()
+
+    return Counting
+
+
 def run_scipy(cls: type) -> Callable:
-    """scipy's BDF or Radau stepped by hand (as solve_ivp does, to count steps), outputs from dense output."""
+    """scipy's BDF or Radau through solve_ivp, outputs from its dense output at t_out."""
 
     def run(params: sf.Params, grid: sf.Grid, t_out: np.ndarray, rtol: float) -> tuple[np.ndarray, dict]:
         coef = params.coefficients(grid.n + 1)
@@ -167,21 +180,11 @@ def run_scipy(cls: type) -> Callable:
         def jac(t, y):
             return dynamics.blocks_to_sparse(*dynamics.jacobian_blocks(y, coef, dm, dn))
 
-        solver = cls(fun, t_out[0], initial.paper(grid), t_out[-1], rtol=rtol, atol=ATOL_PER_RTOL * rtol, jac=jac)
-        Y = np.empty((t_out.size, grid.n_unknowns))
-        Y[0] = solver.y
-        i, steps = 1, 0
-        while solver.status == "running":
-            message = solver.step()
-            if solver.status == "failed":
-                raise RuntimeError(f"{cls.__name__} failed: {message}")
-            steps += 1
-            if i < t_out.size and t_out[i] <= solver.t:
-                dense = solver.dense_output()
-                while i < t_out.size and t_out[i] <= solver.t:
-                    Y[i] = dense(t_out[i])
-                    i += 1
-        return Y, {"steps": steps, "rhs": int(solver.nfev), "jac": int(solver.njev), "lu": int(solver.nlu)}
+        method = _counting(cls)
+        sol = solve_ivp(fun, (t_out[0], t_out[-1]), initial.paper(grid), method=method, t_eval=t_out, rtol=rtol, atol=ATOL_PER_RTOL * rtol, jac=jac)
+        if not sol.success:
+            raise RuntimeError(f"{cls.__name__} failed: {sol.message}")
+        return sol.y.T, {"steps": method.steps, "rhs": int(sol.nfev), "jac": int(sol.njev), "lu": int(sol.nlu)}
 
     return run
 
@@ -246,31 +249,32 @@ def tight(case: Case, solver: str, n: int, rtol: float) -> dict[str, float | Non
     return observables(case, params, grid, t_out, Y)
 
 
-def references(case: Case, ns: tuple[int, ...], cross: tuple[str, ...], rtol_ref: float, rtol_n: float) -> dict:
-    """Time reference at N (rodas5 at rtol_ref), its cross-checks (the other solvers at rtol_ref),
-    and the continuum answer from Richardson in N (rodas5 at rtol_n, tight enough that the time
-    error is far below the differences between the N)."""
+def references(case: Case, ns: tuple[int, ...], cross: tuple[str, ...], rtol_ref: float, rtol_n: float) -> dict[str, dict]:
+    """Per observable: the time reference at N (rodas5 at rtol_ref) and its cross-checks (the other
+    solvers at rtol_ref, ``agreement``: their largest relative difference); the values at each N
+    (rodas5 at rtol_n, far below the differences between the N), the continuum answer (Richardson
+    with order 2 from the two finest), the measured order from three N, the spatial error at
+    N = 100 and the N that order 2 needs for each accuracy level."""
     ref = tight(case, "rodas5", N, rtol_ref)
     checks = {s: tight(case, s, N, rtol_ref) for s in cross}
-    agreement = {k: max(rel(c[k], ref[k]) for c in checks.values()) for k in case.observables}
     by_n = {n: (ref if n == N else tight(case, "rodas5", n, rtol_n)) for n in ns}
-    continuum, order, floor = {}, {}, {}
+    out = {}
     for k in case.observables:
         fine, coarse = by_n[ns[-1]][k], by_n[ns[-2]][k]
-        continuum[k] = fine + (fine - coarse) / ((ns[-1] / ns[-2]) ** 2 - 1)
-        if len(ns) >= 3:
-            d1, d2 = by_n[ns[-2]][k] - by_n[ns[-3]][k], fine - coarse
-            order[k] = math.log(abs(d1 / d2)) / math.log(ns[-1] / ns[-2]) if d2 != 0 else None
-        floor[k] = rel(ref[k], continuum[k])
-    return {
-        "time_reference": ref,
-        "cross_checks": checks,
-        "agreement": agreement,
-        "by_N": {str(n): v for n, v in by_n.items()},
-        "continuum": continuum,
-        "measured_order": order,
-        "spatial_floor_N100": floor,
-    }
+        continuum = fine + (fine - coarse) / ((ns[-1] / ns[-2]) ** 2 - 1)
+        d1, d2 = coarse - by_n[ns[-3]][k], fine - coarse
+        floor = rel(ref[k], continuum)
+        out[k] = {
+            "time_reference": ref[k],
+            **{f"cross_check.{s}": c[k] for s, c in checks.items()},
+            "agreement": max(rel(c[k], ref[k]) for c in checks.values()),
+            **{f"N={n}": v[k] for n, v in by_n.items()},
+            "continuum": continuum,
+            "measured_order": math.log(abs(d1 / d2)) / math.log(ns[-1] / ns[-2]),
+            "spatial_floor_N100": floor,
+            **{f"N_needed.{level:.0e}": math.ceil(N * math.sqrt(floor / level)) for level in LEVELS},
+        }
+    return out
 
 
 # ----------------------------------------------------------------------------
@@ -302,18 +306,20 @@ def sweep(case: Case, n: int, solvers: tuple[str, ...], rtols: tuple[float, ...]
             p["wall_s"] = statistics.median(p["wall_s_all"])
             if s == "cvode-bdf-band":
                 p["steps"] = cvode_steps(params, grid, case.t_end, rtol)
+            p["us_per_step"] = 1e6 * p["wall_s"] / p["steps"]
     return list(points.values())
 
 
-def add_errors(points: list[dict], refs: dict, names: tuple[str, ...]) -> None:
-    """time_error (N = 100 only, against the same N at tight tolerance) and total_error (against the continuum)."""
+def add_errors(points: list[dict], refs: dict[str, dict]) -> None:
+    """time_error (N = 100 only, against the same N at tight tolerance) and total_error (against the
+    continuum) of each observable; the cost per step of every solver against dgbtrf + one rhs."""
     for p in points:
         if "failed" in p:
             continue
-        for k in names:
+        for k, r in refs.items():
             if p["N"] == N:
-                p[f"time_error.{k}"] = rel(p[k], refs["time_reference"][k])
-            p[f"total_error.{k}"] = rel(p[k], refs["continuum"][k])
+                p[f"time_error.{k}"] = rel(p[k], r["time_reference"])
+            p[f"total_error.{k}"] = rel(p[k], r["continuum"])
 
 
 def envelope_time(errors: list[float], times: list[float], level: float) -> float | None:
@@ -428,7 +434,8 @@ def kernel_costs(params: sf.Params, grid: sf.Grid) -> dict[str, float]:
 
 
 def cost_split(point: dict, k: dict[str, float]) -> dict[str, float]:
-    """shapeflow's wall time split by counters x kernel costs; the rest is the stepping loop itself."""
+    """shapeflow's cost per step: measured, and modelled from its counters times the kernel costs;
+    the shares of the modelled time (robust to the machine's load, unlike the measured remainder)."""
     parts = {
         "jacobians": point["jac"] * k["jacobian_s"],
         "factorisations": point["lu"] * k["block_lu_s"],
@@ -436,16 +443,15 @@ def cost_split(point: dict, k: dict[str, float]) -> dict[str, float]:
         "rhs": point["rhs"] * k["rhs_s"],
     }
     kernels = sum(parts.values())
-    total = point["wall_s"]
-    parts["loop_and_rest"] = max(total - kernels, 0.0)
     return {
         "steps": point["steps"],
         "rejected": point["rejected"],
         "output_frames_per_step": point["n_out"] / point["steps"],  # near 1: the output schedule sets the steps
-        "us_per_step": 1e6 * total / point["steps"],
+        "us_per_step": point["us_per_step"],
         "kernel_us_per_step": 1e6 * kernels / point["steps"],
-        "per_step_vs_dgbtrf_plus_rhs": total / point["steps"] / k["dgbtrf_plus_rhs_s"],
-        **{f"share_{name}": v / total for name, v in parts.items()},
+        "per_step_vs_dgbtrf_plus_rhs": 1e-6 * point["us_per_step"] / k["dgbtrf_plus_rhs_s"],
+        **{f"share_{name}": v / kernels for name, v in parts.items()},
+        "measured_beyond_kernels": 1.0 - kernels / point["wall_s"],  # loop, outputs, and the machine's load
     }
 
 
@@ -467,11 +473,11 @@ def plot(results: dict, path: Path) -> None:
 
     from matplotlib.ticker import NullFormatter
 
-    panels = [(c, k) for c in results["references"] for k in CASES[c].observables]
+    panels = [key.split(" ") for key in results["references"]]
     fig, axes = plt.subplots(2, len(panels), figsize=(3.4 * len(panels), 6.8), squeeze=False)
     sizes = sorted({p["N"] for p in results["points"].values()})
     for j, (case, k) in enumerate(panels):
-        ref = results["references"][case]
+        ref = results["references"][f"{case} {k}"]
         for i, kind in enumerate(("time_error", "total_error")):
             ax = axes[i, j]
             for s, (color, marker) in STYLE.items():
@@ -482,9 +488,9 @@ def plot(results: dict, path: Path) -> None:
                         label = s if n == N else f"{s}, N={n}"
                         ax.loglog([p["wall_s"] for p in ok], [max(p[f"{kind}.{k}"], 1e-15) for p in ok], ls=ls, marker=marker, ms=4, color=color, label=label)
             if kind == "total_error":
-                ax.axhline(ref["spatial_floor_N100"][k], color="k", ls=":", lw=1, label="spatial error at N=100")
+                ax.axhline(ref["spatial_floor_N100"], color="k", ls=":", lw=1, label="spatial error at N=100")
             else:
-                ax.axhline(max(ref["agreement"][k], 1e-15), color="0.5", ls="--", lw=1, label="agreement of the references")
+                ax.axhline(max(ref["agreement"], 1e-15), color="0.5", ls="--", lw=1, label="agreement of the references")
             ax.set_title(f"{case}: {k}\n" + ("time-integration error, N=100" if i == 0 else "error against the continuum"), fontsize=9)
             ax.set_xlabel("wall time [s]", fontsize=8)
             ax.xaxis.set_minor_formatter(NullFormatter())
@@ -509,8 +515,9 @@ def _s(v: float | None) -> str:
 
 def print_tables(results: dict) -> None:
     print("kernels [us]: " + ", ".join(f"{k} {1e6 * v:.1f}" for k, v in results["kernels"].items()))
-    for case, r in results["references"].items():
-        print(f"{case}: references agree to {r['agreement']}; measured order {r['measured_order']}; spatial floor N=100 {r['spatial_floor_N100']}")
+    for key, r in results["references"].items():
+        print(f"{key}: references agree to {r['agreement']:.1e}; measured order {r['measured_order']:.3f}; "
+              f"spatial error at N=100 {r['spatial_floor_N100']:.2e}; N for 1e-7 at order 2: {r['N_needed.1e-07']}")
     print("\ntime to reach each accuracy [s] (envelope), shapeflow's best against the best other and scipy BDF")
     for key, row in results["ratios"].items():
         print(f"  {key}: " + " ".join(f"{s}={_s(v)}" for s, v in row.items()))
@@ -563,8 +570,8 @@ def main() -> None:
         points = sweep(case, N, solvers, rtols, repeats)
         for n, extra in total_sweeps:
             points += sweep(case, n, solvers, extra, repeats)
-        add_errors(points, refs, case.observables)
-        results["references"][name] = refs
+        add_errors(points, refs)
+        results["references"] |= {f"{name} {k}": r for k, r in refs.items()}
         for k in case.observables:
             for kind in ("time_error", "total_error"):
                 for level, row in ratios(points, k, kind).items():
