@@ -12,15 +12,18 @@ Python callable that calls the numba kernel on CVODE's arrays). Every run uses a
 and the same output frames; each point is the median wall time of ``--repeats`` runs, the solvers
 interleaved.
 
-Two errors are kept apart. ``time_error``: against the same N = 100 integrated at rtol = 1e-11 (--quick: 1e-10)
-(shapeflow rodas5; cross-checked against rodas4 and CVODE at the same tolerance, the spread is
-``reference.agreement``). ``total_error``: against the continuum answer, Richardson-extrapolated
-in N from tight-tolerance runs with the order 2 (the measured order is reported), so that
-``spatial_floor_N100`` is the error no tolerance can remove at N = 100. ``ratios`` gives, per
-accuracy level, shapeflow's (best method) speed-up over the best of CVODE and scipy and over scipy
-BDF, from the lower envelope of each solver's work-precision points (log-log interpolation).
-``cost`` splits shapeflow's time into Jacobians, factorisations, solves and right-hand sides from
-the counters and timed kernels, against one banded LAPACK factorisation (dgbtrf) plus one rhs.
+Two errors are kept apart. ``time_error``: against the same N = 100 integrated at rtol = 1e-11
+(--quick: 1e-10) by rodas5, cross-checked against rodas4 and CVODE at the same tolerance
+(``references["<case> <observable>"].agreement``: their largest relative difference).
+``total_error``: against the continuum answer, Richardson-extrapolated in N (100, 200, 400;
+--quick: 50, 100, 200) with the order 2 (the measured order is reported), so that
+``spatial_floor_N100`` is the error no tolerance can remove at N = 100 and ``N_needed.*`` the N
+that order 2 needs for each level; the full run also sweeps N = 200 for it. ``ratios`` gives, per
+observable, error and accuracy level, each solver's time to reach it (lower envelope of its
+points, log-log interpolation) and shapeflow's best method against the best of CVODE and scipy
+and against scipy BDF. ``cost`` splits shapeflow's steps into Jacobians, factorisations, solves
+and right-hand sides (counters times the kernel costs of ``kernels``), against one banded LAPACK
+factorisation (dgbtrf) plus one rhs.
 
 Writes ``benchmarks/results/work_precision.json`` and ``work_precision.png``. Usage::
 
