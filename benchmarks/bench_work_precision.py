@@ -1,9 +1,10 @@
 """Work-precision benchmark: error reached against wall time, shapeflow against scipy and SUNDIALS CVODE.
 
-Cases and observables (relative errors): the U-shape (``speed``: trapezoidal mean of |v| over the
-rod at t_end), the rotating hairpin (``rotation_rate``: mean of |Omega| over the rod at t_end, the
-lab rotation rate of the rigidly rotating shape), the limit cycle (``period`` and ``amplitude`` of
-the midpoint Pi3 over the second half of the run, from a cubic spline through the saved frames).
+Cases and observables (relative errors): the U-shape (``speed``: the mean of |v| over the rod at
+t_end, ``model.grid.mean_speed``), the rotating hairpin (``rotation_rate``: the same mean of
+|Omega|, the lab rotation rate of the rigidly rotating shape), the limit cycle (``period`` and
+``amplitude`` of the midpoint Pi3 over the second half of the run, from a cubic spline through
+the saved frames).
 Solvers, all with the exact analytic block-tridiagonal Jacobian (``dynamics.jacobian_blocks``) and
 the compiled right-hand side (``dynamics.rhs_into``): shapeflow's Rosenbrock methods
 (``rodas5``, ``rodas4``); scipy's ``BDF`` and ``Radau`` (Jacobian as a sparse CSC matrix); CVODE
@@ -52,6 +53,7 @@ from scipy.interpolate import CubicSpline, PPoly
 
 import shapeflow as sf
 from shapeflow.model import dynamics, initial
+from shapeflow.model.grid import mean_speed
 from shapeflow.numerics import linalg, rodas
 from shapeflow.numerics.stepping import output_times
 from shapeflow.solve.integrate import integrate
@@ -116,10 +118,7 @@ def oscillation(t: np.ndarray, x: np.ndarray) -> dict[str, float | None]:
 def observables(case: Case, params: sf.Params, grid: sf.Grid, t: np.ndarray, Y: np.ndarray) -> dict[str, float | None]:
     coef = params.coefficients(grid.n + 1)
     v, Omega = dynamics.node_velocities(Y[-1], coef, grid)
-    out = {
-        "speed": float(grid.integrate(np.linalg.norm(v, axis=1)) / grid.L),
-        "rotation_rate": float(grid.integrate(np.linalg.norm(Omega, axis=1)) / grid.L),
-    }
+    out = {"speed": mean_speed(v, grid.weights), "rotation_rate": mean_speed(Omega, grid.weights)}
     if "period" in case.observables:
         out |= oscillation(t, Y[:, 6 * (grid.n // 2 - 1) + 5])
     return {k: out[k] for k in case.observables}
