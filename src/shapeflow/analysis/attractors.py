@@ -40,16 +40,17 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import scipy.stats
 import xarray as xr
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
 from shapeflow.analysis.observables import kappa_rate, window
 from shapeflow.io.runfile import grid_of, params_of, profiles_of, settings_of
 from shapeflow.model import initial
+from shapeflow.model.dynamics import N_INVARIANT_CHANNELS
 from shapeflow.model.grid import Grid
 from shapeflow.model.params import ParameterError
 from shapeflow.model.symmetry import symmetry_generator
 from shapeflow.numerics.stepping import SolverSettings
-from shapeflow.solve.integrate import integrate
+from shapeflow.solve.integrate import integrate, tangent_flow
 
 CLASSES = ("straight", "fixed_point", "limit_cycle", "quasi_periodic", "chaos", "undetermined")
 RULES = ("invariant", "paper")
@@ -139,15 +140,21 @@ class Period:
     frame_period: float | None
 
 
-def poincare_section(t: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _interpolant(t: np.ndarray, x: np.ndarray, rates: np.ndarray | None) -> CubicSpline | CubicHermiteSpline:
+    """Cubic Hermite interpolant of x (t, ...) with its exact rates, or a cubic spline without."""
+    return CubicSpline(t, x, axis=0) if rates is None else CubicHermiteSpline(t, x, rates, axis=0)
+
+
+def poincare_section(t: np.ndarray, F: np.ndarray, rates: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Upward crossings of the leading principal component of F (t, n) through its mean: crossing
-    times (m,) [T] and section points (m, n), both by cubic-spline interpolation."""
+    times (m,) [T] and section points (m, n), by cubic-spline interpolation, or cubic Hermite
+    interpolation with the exact ``rates`` dF/dt (t, n) (the stepper's record)."""
     X = F - F.mean(axis=0)
-    s = X @ np.linalg.svd(X, full_matrices=False)[2][0]
-    spline = CubicSpline(t, s)
+    v = np.linalg.svd(X, full_matrices=False)[2][0]
+    spline = _interpolant(t, X @ v, None if rates is None else rates @ v)
     roots = spline.roots(extrapolate=False)
     up = roots[spline(roots, 1) > 0]
-    return up, CubicSpline(t, F, axis=0)(up)
+    return up, _interpolant(t, F, rates)(up)
 
 
 def _wrap(angle: float) -> float:
@@ -168,11 +175,13 @@ def section_period(
     times: np.ndarray,
     points: np.ndarray,
     settings: ClassifierSettings = ClassifierSettings(),
+    z_rates: np.ndarray | None = None,
 ) -> Period | None:
     """The period of F (t, n) from its section crossings ``times`` (m,) and ``points`` (m, n), or
     None if the points do not recur within ``recurrence_tol`` for any multiplicity <=
-    ``max_multiplicity`` (or fewer than ``min_periods`` periods are in the data). z (t, N+1):
-    complex curvature Pi2 + i Pi3, for the frame rotation per period."""
+    ``max_multiplicity`` (or fewer than ``min_periods`` periods are in the data). z (t, q):
+    complex curvature Pi2 + i Pi3 on the nodes, or moments of it (anything that turns with the
+    frame), for the frame rotation per period; z_rates: its exact time derivative, if known."""
     size = np.sqrt(np.mean(np.sum((F - F.mean(axis=0)) ** 2, axis=1)))
     if size == 0:
         return None
@@ -185,7 +194,7 @@ def section_period(
             spans = times[k : k * m + 1 : k] - times[0 : k * (m - 1) + 1 : k]
             period = float((times[k * m] - times[0]) / m)
             error = float(np.std(spans, ddof=1) / np.sqrt(m)) if m > 1 else math.inf
-            zs = CubicSpline(t, z, axis=0)(times[: k * m + 1 : k])
+            zs = _interpolant(t, z, z_rates)(times[: k * m + 1 : k])
             shift = _wrap(float(np.angle(np.sum(np.conj(zs[:-1]) * zs[1:]))))
             q = next(
                 (q for q in range(1, settings.max_multiplicity + 1) if abs(_wrap(q * shift)) < q * settings.angle_tol),
@@ -357,6 +366,90 @@ def largest_lyapunov(
 
 
 # ----------------------------------------------------------------------------
+# Lyapunov exponents by the variational equation (tangent-linear)
+# ----------------------------------------------------------------------------
+
+
+def _weighted_qr(W: np.ndarray, dn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Gram-Schmidt (QR) of the rows of W (p, 6 (N-1)) in the L2 inner product over the rod:
+    returns Q (p, 6 (N-1)), orthonormal rows, and the diagonal of R (p,) (positive)."""
+    scale = np.repeat(np.sqrt(dn), 6)
+    q, r = np.linalg.qr((W * scale).T)
+    signs = np.sign(np.diag(r))
+    signs[signs == 0] = 1.0
+    return np.ascontiguousarray((q * signs).T / scale), np.abs(np.diag(r))
+
+
+def _start_vectors(grid: Grid, y: np.ndarray, p: int, seed: int, quotient: bool) -> np.ndarray:
+    """p smooth seeded random tangent vectors at y, orthonormal (and orthogonal to the symmetry
+    direction if ``quotient``)."""
+    W = np.array([initial.random(grid, seed=seed + q) for q in range(p)])
+    if quotient:
+        W = np.array([_without_symmetry(w, y, grid.dn) for w in W])
+    return _weighted_qr(W, grid.dn)[0]
+
+
+def tangent_rates(
+    ds: xr.Dataset,
+    t_run: float,
+    tau: float = 2e-3,
+    n_vectors: int = 1,
+    settings: SolverSettings | None = None,
+    seed: int = 0,
+    quotient_symmetry: bool = True,
+    tangent_error: bool = False,
+) -> np.ndarray:
+    """Finite-time growth rates (M, p) [1/T] of p tangent vectors over M = t_run / tau intervals
+    of length ``tau`` [T], continuing the trajectory from the last state of ``ds``: the
+    variational equation is integrated with the trajectory by the run's Rosenbrock method
+    (:func:`shapeflow.solve.integrate.tangent_flow`), the vectors re-orthonormalised (QR, L2 over the
+    rod) every tau; column q is ln R_qq / tau, whose mean is the (q+1)-th Lyapunov exponent.
+    ``quotient_symmetry``: remove the component along the rotation about e1 (an exact neutral
+    solution) before each QR, giving the exponents of the shape dynamics."""
+    for name, value in (("t_run", t_run), ("tau", tau)):
+        if not (math.isfinite(value) and value > 0):
+            raise ParameterError(f"{name}={value} must be finite and > 0")
+    params, grid = params_of(ds), grid_of(ds)
+    if not (isinstance(n_vectors, (int, np.integer)) and 1 <= n_vectors <= grid.n_unknowns):
+        raise ParameterError(f"n_vectors={n_vectors} must be an integer in [1, {grid.n_unknowns}]")
+    settings = settings_of(ds) if settings is None else settings
+    m = max(1, round(t_run / tau))
+    times = float(ds["t"].values[-1]) + tau * np.arange(m + 1)
+    table = profiles_of(ds).table(params, grid, float(times[-1]))
+    y0 = ds["state"].values
+    W = _start_vectors(grid, y0, n_vectors, seed, quotient_symmetry)
+    rates = np.empty((m, n_vectors))
+    flow = tangent_flow(params, grid, y0, times, W, settings, table, tangent_error)
+    for k, (_, y, W) in enumerate(flow):
+        if quotient_symmetry:
+            W[:] = [_without_symmetry(w, y, grid.dn) for w in W]
+        Q, r = _weighted_qr(W, grid.dn)
+        W[:] = Q
+        rates[k] = np.log(r) / tau
+    return rates
+
+
+def tangent_lyapunov(
+    ds: xr.Dataset,
+    t_run: float,
+    tau: float = 2e-3,
+    settings: SolverSettings | None = None,
+    seed: int = 0,
+    discard: float = 0.1,
+    n_blocks: int = 10,
+    quotient_symmetry: bool = True,
+    tangent_error: bool = False,
+) -> Lyapunov:
+    """Largest Lyapunov exponent [1/T] by the variational equation (:func:`tangent_rates` with one
+    vector), with the block-means 95% interval of :func:`block_estimate` (``discard`` fraction
+    of the intervals dropped as the alignment transient)."""
+    if not 0.0 <= discard < 1.0:
+        raise ParameterError(f"discard={discard} must be in [0, 1)")
+    rates = tangent_rates(ds, t_run, tau, 1, settings, seed, quotient_symmetry, tangent_error)[:, 0]
+    return block_estimate(rates, tau, 0.0, round(discard * rates.size), n_blocks)
+
+
+# ----------------------------------------------------------------------------
 # Classification
 # ----------------------------------------------------------------------------
 
@@ -435,6 +528,47 @@ def _aperiodic(lyapunov: Lyapunov | None, omega: float, settings: ClassifierSett
     return "undetermined", f"aperiodic, {found} not resolved to +-{zero:.3g}: run the exponent longer"
 
 
+@dataclass(frozen=True)
+class Signals:
+    """Time series of a window of the run for the classifier: t (k,) [T]; F (k, m) shape
+    invariants; z (k, q) complex quantities turning with the frame about e1; their exact rates
+    dF, dz (None when only saved frames are available); source: "steps" or "frames"."""
+
+    t: np.ndarray
+    F: np.ndarray
+    z: np.ndarray
+    dF: np.ndarray | None
+    dz: np.ndarray | None
+    source: str
+
+
+def _complex_moments(x: np.ndarray) -> np.ndarray:
+    """The frame channels (k, 4) as complex moments (k, 2)."""
+    return x[:, 0::2] + 1j * x[:, 1::2]
+
+
+def signals(ds: xr.Dataset, fraction: float) -> Signals:
+    """The last ``fraction`` of the run as seen by the classifier: the stepper's record of the shape
+    channels after every step (:data:`shapeflow.model.dynamics.SHAPE_CHANNELS`, with their exact rates),
+    independent of the output schedule; for files without it, the invariants of the saved frames."""
+    if "shape_channels" in ds and np.all(np.isfinite(ds["shape_channels"].values)):
+        t_all = ds["t_step"].values
+        keep = t_all >= t_all[-1] - fraction * (t_all[-1] - t_all[0])
+        G, dG = ds["shape_channels"].values[keep], ds["shape_rates"].values[keep]
+        m = N_INVARIANT_CHANNELS
+        return Signals(t_all[keep], G[:, :m], _complex_moments(G[:, m:]), dG[:, :m], _complex_moments(dG[:, m:]), "steps")
+    sel = ds.isel(t=window(ds, fraction))
+    Pi = sel["Pi"].values
+    return Signals(sel["t"].values, shape_invariants(Pi, grid_of(ds)), Pi[..., 1] + 1j * Pi[..., 2], None, None, "frames")
+
+
+def _rate_of_change(sig: Signals) -> float:
+    """omega [1/T]: RMS rate of the invariants over their RMS change about the time mean (the
+    angular frequency of a sinusoidal oscillation)."""
+    change = np.mean(np.sum((sig.F - sig.F.mean(axis=0)) ** 2, axis=1))
+    return float(np.sqrt(np.mean(np.sum(sig.dF**2, axis=1)) / max(change, np.finfo(float).tiny)))
+
+
 def classify(
     ds: xr.Dataset,
     rule: str = "invariant",
@@ -443,13 +577,16 @@ def classify(
 ) -> Attractor:
     """Classify the attractor the run ``ds`` settles on (module docstring), by shape invariants
     (``rule="invariant"``) or the paper's rule (``rule="paper"``). ``lyapunov``: the largest
-    exponent continued from the run (:func:`largest_lyapunov`), used for aperiodic dynamics."""
+    exponent continued from the run (:func:`largest_lyapunov`), used for aperiodic dynamics.
+    The invariants come from the stepper's record after every step where the file has it
+    (:func:`signals`), so that the result does not depend on the output schedule."""
     if rule not in RULES:
         raise ParameterError(f"rule={rule!r}; allowed: {', '.join(RULES)}")
     grid = grid_of(ds)
     sel = ds.isel(t=window(ds, settings.window))
-    t, Pi, kappa = sel["t"].values, sel["Pi"].values, sel["kappa"].values
-    F = shape_invariants(Pi, grid)
+    kappa = sel["kappa"].values
+    sig = signals(ds, settings.window)
+    t, F = sig.t, sig.F
     scale = max(float(np.linalg.norm(F[-1])), np.finfo(float).tiny)
     kappa_bar = float(np.mean(kappa @ grid.weights))
     common = {
@@ -478,23 +615,27 @@ def classify(
             f"invariants change by {common['drift']:.2g} < {settings.steady_tol:g} over the window",
             **common,
         )
-    omega = oscillation_rate(ds, settings.window)
-    needed = 2 * np.pi / (settings.min_samples * omega)
-    if np.max(np.diff(t)) > needed:
-        return Attractor(
-            "undetermined",
-            f"output too sparse for the dynamics: saved every {np.max(np.diff(t)):.3g} T, needs <= {needed:.3g} T",
-            **common,
-        )
-    times, points = poincare_section(t, F)
+    if sig.dF is None:
+        omega = oscillation_rate(ds, settings.window)
+        needed = 2 * np.pi / (settings.min_samples * omega)
+        if np.max(np.diff(t)) > needed:
+            return Attractor(
+                "undetermined",
+                f"output too sparse for the dynamics: saved every {np.max(np.diff(t)):.3g} T, needs <= {needed:.3g} T "
+                "(a file without the step record: rerun it with this version, or with more outputs, --n-out)",
+                **common,
+            )
+    else:
+        omega = _rate_of_change(sig)
+    times, points = poincare_section(t, F, sig.dF)
     if times.size <= settings.min_periods:
         return Attractor(
             "undetermined",
             f"still changing without oscillating ({times.size} section crossings in the window): "
-            "a slow transient; run longer",
+            "a slow transient; run longer (--t-end)",
             **common,
         )
-    period = section_period(t, F, Pi[..., 1] + 1j * Pi[..., 2], times, points, settings)
+    period = section_period(t, F, sig.z, times, points, settings, sig.dz)
     if period is not None:
         reason = f"Poincaré section recurs to {period.recurrence:.2g} over {period.n_periods} periods"
         return Attractor("limit_cycle", reason, period=period, **common)

@@ -283,6 +283,46 @@ def rigid_motion(ds: xr.Dataset, window: slice | None = None) -> RigidMotion:
     return RigidMotion((c[-1] - c[0]) / duration, dtheta.sum(axis=0) / duration)
 
 
+def _kabsch(w: np.ndarray, x: np.ndarray, e: np.ndarray, y: np.ndarray, f: np.ndarray, ell2: float) -> np.ndarray:
+    """The rotation Q (3, 3) best mapping the centred centreline x (u, 3) and directors e (u, 3, 3)
+    onto y, f (weights w (u,), directors weighted by ell2)."""
+    H = np.einsum("u,um,un->mn", w, x - w @ x, y - w @ y) + ell2 * np.einsum("u,uim,uin->mn", w, e, f)
+    U, _, Vt = np.linalg.svd(H)
+    flip = np.array([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+    return Vt.T @ (flip[:, None] * U.T)
+
+
+def stepped_rigid_motion(ds: xr.Dataset, window: slice | None = None) -> RigidMotion:
+    """The mean rigid motion over the saved times ``window`` (default: last 10% of the run) from
+    the solver's step record, whatever the output schedule: the centre-of-mass velocity from
+    the first and last frames (their base poses stepped at every solver step), and the mean lab
+    angular velocity as the rotation of the base frame summed over the steps (exact per step:
+    R_{j+1} = R_j exp(xi_j) turns the lab by R_j xi_j) plus the change of the rod's orientation
+    relative to its base between the two frames (weighted Kabsch fit as in
+    :func:`rigid_motion`). Needs ``r``, ``frames`` and the step record (``t_step``)."""
+    sel = ds.isel(t=_last_frames(ds) if window is None else window)
+    t, u = sel["t"].values, sel["u"].values
+    if t.size < 2 or "t_step" not in ds.coords:
+        raise ParameterError("the stepped rigid-motion fit needs two saved times and the step record (t_step)")
+    t_step = ds["t_step"].values
+    steps = np.union1d(t, t_step[(t_step > t[0]) & (t_step < t[-1])])
+    V0 = velocity_spline(ds)
+    xi = _increments(steps, lambda x: np.concatenate(V0(x), axis=-1), "magnus4")
+    r = sel["r"].transpose("t", "u", "xyz").values[[0, -1]]
+    e = sel["frames"].transpose("t", "u", "director", "xyz").values[[0, -1]]
+    R_steps, _ = _accumulate(e[0, 0].T, r[0, 0], xi)  # directors as columns: e[..., i, :] = e_i
+    turned = np.einsum("kij,kj->i", R_steps[:-1], xi[:, 3:])
+    base = (e[:, 0].swapaxes(-1, -2), r[:, 0])
+    body = [np.einsum("ji,uj->ui", base[0][k], r[k] - base[1][k]) for k in (0, 1)]
+    frames_body = [np.einsum("ji,ukj->uki", base[0][k], e[k]) for k in (0, 1)]
+    w = _mass_weights(u)
+    P = _kabsch(w, body[0], frames_body[0], body[1], frames_body[1], DIRECTOR_WEIGHT * (u[-1] - u[0]) ** 2)
+    turned = turned + so3_log(base[0][1] @ P @ base[0][1].T)
+    c = np.einsum("u,kux->kx", w, r)
+    duration = t[-1] - t[0]
+    return RigidMotion((c[1] - c[0]) / duration, turned / duration)
+
+
 def displacement_per_period(ds: xr.Dataset, period: float) -> np.ndarray:
     """Net centre-of-mass displacement (3,) [L] over the last ``period`` [T] of the run, for a
     periodic gait (centre of mass interpolated in t by a cubic spline)."""
@@ -295,12 +335,13 @@ def displacement_per_period(ds: xr.Dataset, period: float) -> np.ndarray:
 
 def reconstruction_summary(ds: xr.Dataset, window: slice | None = None) -> dict[str, object]:
     """Rigid-motion observables over the saved times ``window`` (default: the last 10% of the
-    run), reconstructing with "magnus4" if ``ds`` has no ``r``: ``com_speed`` [L/T] and
+    run), reconstructing with "magnus4" if ``ds`` has no ``r``, from the step record where the
+    file has one (:func:`stepped_rigid_motion`; else :func:`rigid_motion`): ``com_speed`` [L/T] and
     ``com_velocity``, ``rotation_rate`` [1/T] and ``angular_velocity`` (lab) of the best rigid
     fit, and the final ``end_to_end_distance`` [L]."""
     if "r" not in ds:
         ds = reconstruct_dataset(ds)
-    motion = rigid_motion(ds, window)
+    motion = stepped_rigid_motion(ds, window) if "t_step" in ds.coords else rigid_motion(ds, window)
     return {
         "com_speed": float(np.linalg.norm(motion.velocity)),
         "com_velocity": motion.velocity.tolist(),

@@ -395,3 +395,68 @@ def _to_nodes(mid: np.ndarray, grid: Grid) -> np.ndarray:
     c1 = 0.5 * grid.dm[-1] / (0.5 * (grid.dm[-1] + grid.dm[-2]))
     out[-1] = mid[-1] + c1 * (mid[-1] - mid[-2])
     return out
+
+
+# ----------------------------------------------------------------------------
+# Shape channels: a few scalars of the state recorded by the stepper at every step.
+# ----------------------------------------------------------------------------
+
+#: Names of the shape channels of :func:`shape_channels_into` (z = Pi2 + i Pi3, P_m the
+#: Legendre polynomials in 2u/L - 1). The first :data:`N_INVARIANT_CHANNELS` are shape
+#: invariants (unchanged by rotating the frame about e1) [1/L^2]; the last four are the
+#: frame-dependent moments of z [1], which turn by the rotation angle.
+SHAPE_CHANNELS = (
+    "kappa2_P0", "kappa2_P1", "kappa2_P2", "kappa2_P3", "turn_P0", "turn_P1",
+    "z_P0_re", "z_P0_im", "z_P1_re", "z_P1_im",
+)  # fmt: skip
+N_INVARIANT_CHANNELS = 6
+
+
+def shape_channel_weights(grid: Grid) -> np.ndarray:
+    """Weights (8, N-1) of :func:`shape_channels_into`: rows 0-3 the trapezoidal weights times
+    P_0..P_3 on the interior nodes (for kappa^2), rows 4-5 P_0, P_1 at the cell midpoints
+    between interior nodes i, i+1 (column N-2 unused), rows 6-7 the node weights times P_0, P_1
+    (for the moments of z)."""
+    from numpy.polynomial import legendre
+
+    x = 2.0 * grid.u / grid.L - 1.0
+    w = np.zeros(grid.n + 1)
+    w[:-1] += 0.5 * grid.dm
+    w[1:] += 0.5 * grid.dm
+    P = np.array([legendre.legval(x, np.eye(4)[m]) for m in range(4)])
+    mid = 0.5 * (x[1:-2] + x[2:-1])
+    out = np.zeros((8, grid.n - 1))
+    out[0:4] = (P * w)[:, 1:-1]
+    out[4, :-1] = 1.0
+    out[5, :-1] = mid
+    out[6:8] = (P[:2] * w)[:, 1:-1]
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def shape_channels_into(y, f, weights, out):
+    """The shape channels (:data:`SHAPE_CHANNELS`, K = 10) of state y and their time derivatives
+    from its rate f = dy/dt: out (2K,) = (values, rates). weights: :func:`shape_channel_weights`.
+    The turn channels sum Im(conj(z_i) z_{i+1}) (= kappa^2 dtheta, theta the angle of z) over
+    the cells between interior nodes."""
+    K = len(SHAPE_CHANNELS)
+    nb = y.shape[0] // 6
+    out[:] = 0.0
+    for i in range(nb):
+        b = 6 * i
+        p2, p3, q2, q3 = y[b + 4], y[b + 5], f[b + 4], f[b + 5]
+        k2, dk2 = p2 * p2 + p3 * p3, 2.0 * (p2 * q2 + p3 * q3)
+        for m in range(4):
+            out[m] += weights[m, i] * k2
+            out[K + m] += weights[m, i] * dk2
+        for m in range(2):
+            out[6 + 2 * m] += weights[6 + m, i] * p2
+            out[7 + 2 * m] += weights[6 + m, i] * p3
+            out[K + 6 + 2 * m] += weights[6 + m, i] * q2
+            out[K + 7 + 2 * m] += weights[6 + m, i] * q3
+        if i < nb - 1:
+            r2, r3, s2, s3 = y[b + 10], y[b + 11], f[b + 10], f[b + 11]
+            turn, dturn = p2 * r3 - p3 * r2, q2 * r3 + p2 * s3 - q3 * r2 - p3 * s2
+            for m in range(2):
+                out[4 + m] += weights[4 + m, i] * turn
+                out[K + 4 + m] += weights[4 + m, i] * dturn

@@ -19,7 +19,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from shapeflow.model.dynamics import jacobian_into, rhs_into
+from shapeflow.model.dynamics import jacobian_into, rhs_into, shape_channels_into
 from shapeflow.numerics.linalg import bt_factor, bt_solve
 
 
@@ -127,14 +127,18 @@ FAC_MIN = 0.2  # h_new / h >= FAC_MIN
 FAC_MAX = 6.0  # h_new / h <= FAC_MAX
 
 # status codes of advance()
-OK, MAX_STEPS, STEP_COLLAPSE, NOT_FINITE, RECORD_FULL = 0, 1, 2, 3, 4
+OK, MAX_STEPS, STEP_COLLAPSE, NOT_FINITE, RECORD_FULL, PAUSED = 0, 1, 2, 3, 4, 5
 STATUS_TEXT = {
     RECORD_FULL: "the step record is full (internal: grow it and call again)",
+    PAUSED: "returned after step_limit steps (internal: poll, then call again)",
     OK: "ok",
     MAX_STEPS: "the step budget (max_steps) was exhausted",
     STEP_COLLAPSE: "the step size collapsed below h_min (error test kept failing)",
     NOT_FINITE: "the solution became non-finite (NaN/inf) and step reduction did not cure it",
 }
+
+#: Imaginary step of the complex-step Jacobian-vector product (exact to round-off for any tiny step).
+STEP = 1e-30
 
 # stats slots
 S_STEPS, S_REJECT, S_RHS, S_JAC, S_LU, S_SOLVE = range(6)
@@ -173,9 +177,58 @@ def coef_at(t, coef, rows, knots, poly):
 
 
 @njit(cache=True, error_model="numpy")
+def _tangent_rhs(y, w, coef, dm, dn, Vc, yc, fc, out):
+    """out = J(y) w, exact to round-off by a complex step through the compiled right-hand side
+    (yc, Vc, fc: complex workspaces of the shapes of y, (N, 6), y)."""
+    for j in range(y.shape[0]):
+        yc[j] = complex(y[j], STEP * w[j])
+    rhs_into(yc, coef, dm, dn, Vc, fc)
+    for j in range(y.shape[0]):
+        out[j] = fc[j].imag / STEP
+
+
+@njit(cache=True, error_model="numpy")
+def _second_derivative(y, w, coef, dm, dn, V, B, Jl, Jd, Ju, Hl, Hd, Hu, ys):
+    """H = J'(y)[w] (block diagonals, (nb, 6, 6) each) = (J(y + e w) - J(y - e w)) / (2 e):
+    exact for any e, J being quadratic in y (the right-hand side is a cubic polynomial)."""
+    wmax = np.max(np.abs(w))
+    e = max(1.0, np.max(np.abs(y))) / wmax if wmax > 0 else 1.0
+    for j in range(y.shape[0]):
+        ys[j] = y[j] + e * w[j]
+    jacobian_into(ys, coef, dm, dn, V, B, Hl, Hd, Hu)
+    for j in range(y.shape[0]):
+        ys[j] = y[j] - e * w[j]
+    jacobian_into(ys, coef, dm, dn, V, B, Jl, Jd, Ju)
+    s = 0.5 / e
+    Hl -= Jl
+    Hd -= Jd
+    Hu -= Ju
+    Hl *= s
+    Hd *= s
+    Hu *= s
+
+
+@njit(cache=True, error_model="numpy")
+def _block_matvec_add(lower, diag, upper, x, out):
+    """out += A x for the block-tridiagonal A = (lower, diag, upper), blocks (nb, 6, 6)."""
+    nb = diag.shape[0]
+    for i in range(nb):
+        o = 6 * i
+        for r in range(6):
+            acc = 0.0
+            for q in range(6):
+                acc += diag[i, r, q] * x[o + q]
+                if i > 0:
+                    acc += lower[i, r, q] * x[o - 6 + q]
+                if i < nb - 1:
+                    acc += upper[i, r, q] * x[o + 6 + q]
+            out[o + r] += acc
+
+
+@njit(cache=True, error_model="numpy")
 def advance(
     y, f0, t, h, t_stop, coef, rows, knots, poly, dm, dn, rtol, atol, h_max, h_min, max_steps, stats, ctrl,
-    rec_t, rec_v, rec_n, gamma, a, C, c, d, order,
+    rec_t, rec_v, rec_n, rec_g, chan_w, W, tangent_error, step_limit, gamma, a, C, c, d, order,
 ):  # fmt: skip
     """Integrate dy/dt = rhs(y; coef(t)) from t to exactly t_stop, in place.
 
@@ -185,12 +238,19 @@ def advance(
     between calls; ctrl[0] <= 0 means none yet. rec_t (M,), rec_v (M, 6), rec_n (1,): the
     step record, (t, v, Omega at u = 0) after every accepted step, rec_n[0] entries used; the
     call returns RECORD_FULL before a step that would not fit (M = 0: no record).
+    rec_g (M, 2K), chan_w (8, n/6): the shape channels and their rates after every step
+    (:func:`shapeflow.model.dynamics.shape_channels_into`; chan_w with 0 rows: none recorded).
+    W (p, n): tangent vectors, advanced by the variational equation w' = J(y) w with the same
+    method (stage k_w = M^-1 (J(Y_i) W_i + sum C k_w / h + H k_y), H = J'(y)[w], M the one
+    factorised matrix), in the error norm only if ``tangent_error``; p = 0: none. The call
+    returns PAUSED after ``step_limit`` accepted steps (<= 0: no limit), to let the caller poll.
     gamma, a, C, c, d, order: the method (the fields of a :class:`Tableau`).
     Returns (status, t, h) with h the step proposed for the next call.
     """
     n = y.shape[0]
     nb = n // 6
     s = c.shape[0]
+    p = W.shape[0]
     V = np.empty((dm.shape[0], 6))
     B = np.zeros((dm.shape[0], 2, 6, 6))
     Jl = np.empty((nb, 6, 6))
@@ -207,12 +267,29 @@ def advance(
     ft = np.zeros(n)  # d rhs / dt at fixed y (non-autonomous problems only)
     fm = np.empty(n)
     ys = np.empty(n)
+    # tangent workspaces (empty when p = 0)
+    KW = np.empty((p, s, n))
+    Wt = np.zeros((p, n))  # d (J w) / dt at fixed y, w (non-autonomous problems only)
+    W1 = np.empty((p, n))
+    Hl = np.empty((p, nb, 6, 6))
+    Hd = np.empty((p, nb, 6, 6))
+    Hu = np.empty((p, nb, 6, 6))
+    Tl = np.empty((nb, 6, 6))
+    Td = np.empty((nb, 6, 6))
+    Tu = np.empty((nb, 6, 6))
+    ws = np.empty(n)
+    wm = np.empty(n)
+    Vc = np.empty((dm.shape[0], 6), dtype=np.complex128)
+    yc = np.empty(n, dtype=np.complex128)
+    fc = np.empty(n, dtype=np.complex128)
     timed = rows.shape[0] > 0
     recording = rec_t.shape[0] > 0
+    channels = chan_w.shape[0] > 0
     c_base = 0.5 * dm[0] / (0.5 * (dm[0] + dm[1]))  # linear extrapolation of midpoints 0, 1 to u = 0
     expo = 1.0 / order
     status = OK
     need_jac = True
+    accepted = 0
     while t < t_stop:
         if stats[S_STEPS] + stats[S_REJECT] >= max_steps:
             status = MAX_STEPS
@@ -220,17 +297,28 @@ def advance(
         if recording and rec_n[0] >= rec_t.shape[0]:
             status = RECORD_FULL
             break
+        if step_limit > 0 and accepted >= step_limit:
+            status = PAUSED
+            break
         if need_jac:
             if timed:
                 dt = 1e-4 * (knots[1] - knots[0])
                 coef_at(t + dt, coef, rows, knots, poly)
                 rhs_into(y, coef, dm, dn, V, ft)
+                for q in range(p):
+                    _tangent_rhs(y, W[q], coef, dm, dn, Vc, yc, fc, Wt[q])
                 coef_at(t - dt, coef, rows, knots, poly)
                 rhs_into(y, coef, dm, dn, V, fm)
                 for j in range(n):
                     ft[j] = (ft[j] - fm[j]) / (2.0 * dt)
+                for q in range(p):
+                    _tangent_rhs(y, W[q], coef, dm, dn, Vc, yc, fc, wm)
+                    for j in range(n):
+                        Wt[q, j] = (Wt[q, j] - wm[j]) / (2.0 * dt)
                 stats[S_RHS] += 2
                 coef_at(t, coef, rows, knots, poly)
+            for q in range(p):
+                _second_derivative(y, W[q], coef, dm, dn, V, B, Tl, Td, Tu, Hl[q], Hd[q], Hu[q], ys)
             jacobian_into(y, coef, dm, dn, V, B, Jl, Jd, Ju)
             Jl *= -1.0  # off-diagonal blocks of I / (gamma h) - J
             Ju *= -1.0
@@ -254,17 +342,17 @@ def advance(
         if ok:
             for i in range(s):
                 k = K[i]
+                ys[:] = y
+                for m in range(i):
+                    am = a[i, m]
+                    if am != 0.0:
+                        km = K[m]
+                        for j in range(n):
+                            ys[j] += am * km[j]
+                coef_at(t + c[i] * h, coef, rows, knots, poly)
                 if i == 0:
                     k[:] = f0
                 else:
-                    ys[:] = y
-                    for m in range(i):
-                        am = a[i, m]
-                        if am != 0.0:
-                            km = K[m]
-                            for j in range(n):
-                                ys[j] += am * km[j]
-                    coef_at(t + c[i] * h, coef, rows, knots, poly)
                     rhs_into(ys, coef, dm, dn, V, k)
                 if timed:
                     for j in range(n):
@@ -275,11 +363,35 @@ def advance(
                     for j in range(n):
                         k[j] += cm * km[j]
                 bt_solve(Dinv, Lc, Uc, k)
+                for q in range(p):
+                    kw = KW[q, i]
+                    ws[:] = W[q]
+                    for m in range(i):
+                        am = a[i, m]
+                        if am != 0.0:
+                            for j in range(n):
+                                ws[j] += am * KW[q, m, j]
+                    _tangent_rhs(ys, ws, coef, dm, dn, Vc, yc, fc, kw)
+                    if timed:
+                        for j in range(n):
+                            kw[j] += (h * d[i]) * Wt[q, j]
+                    for m in range(i):
+                        cm = C[i, m] / h
+                        for j in range(n):
+                            kw[j] += cm * KW[q, m, j]
+                    _block_matvec_add(Hl[q], Hd[q], Hu[q], k, kw)
+                    bt_solve(Dinv, Lc, Uc, kw)
+                    if i == s - 1:  # stiffly accurate, as for y below
+                        for j in range(n):
+                            W1[q, j] = ws[j] + kw[j]
             for j in range(n):  # stiffly accurate: the last stage's point plus its increment
                 ys[j] += K[s - 1, j]
             stats[S_RHS] += s - 1
-            stats[S_SOLVE] += s
+            stats[S_SOLVE] += s * (1 + p)
             err = _error_norm(K[s - 1], y, ys, rtol, atol)
+            if tangent_error:
+                for q in range(p):
+                    err = max(err, _error_norm(KW[q, s - 1], W[q], W1[q], rtol, atol))
         if np.isfinite(err) and err <= 1.0:
             rhs_into(ys, coef, dm, dn, V, f1)  # rhs at the new point: next step's first stage
             stats[S_RHS] += 1
@@ -306,13 +418,17 @@ def advance(
                 ctrl[1] = max(1e-2, err)
             y[:] = ys
             f0[:] = f1
+            W[:, :] = W1
             t = t_new
             stats[S_STEPS] += 1
+            accepted += 1
             if recording:  # V holds the midpoint velocities of the new state (from f1)
                 q = rec_n[0]
                 rec_t[q] = t
                 for r in range(6):
                     rec_v[q, r] = V[0, r] - c_base * (V[1, r] - V[0, r])
+                if channels:
+                    shape_channels_into(y, f1, chan_w, rec_g[q])
                 rec_n[0] = q + 1
             need_jac = True
             # a step clipped to t_stop says little about the next: keep the planned one

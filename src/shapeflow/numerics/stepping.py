@@ -9,6 +9,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from shapeflow.model.dynamics import SHAPE_CHANNELS
 from shapeflow.model.params import ParameterError
 from shapeflow.numerics import rodas
 
@@ -97,38 +98,53 @@ class StepperState:
 
 
 class StepRecord:
-    """The solver's own record of the rod's base: t and (v, Omega) at u = 0 after every accepted
-    step (exact, not interpolated), for reconstructing the rigid motion between saved frames.
-    Grows as needed; ``t`` (k,), ``V`` (k, 6) are the entries so far."""
+    """The solver's own record after every accepted step (exact, not interpolated): t, (v, Omega)
+    at u = 0 for reconstructing the rigid motion between saved frames, and the shape channels
+    with their rates (:data:`shapeflow.model.dynamics.SHAPE_CHANNELS`) for observables independent of
+    the output schedule. Grows as needed; ``t`` (k,), ``V`` (k, 6), ``G`` (k, 2K) are the
+    entries so far (G is NaN for steps taken by a version without the channels)."""
 
-    def __init__(self, capacity: int = 4096, t: np.ndarray | None = None, V: np.ndarray | None = None):
+    def __init__(
+        self, capacity: int = 4096, t: np.ndarray | None = None, V: np.ndarray | None = None, G: np.ndarray | None = None
+    ):
         k = 0 if t is None else len(t)
         self._t = np.empty(max(capacity, 2 * k))
         self._V = np.empty((self._t.size, 6))
+        self._G = np.full((self._t.size, 2 * len(SHAPE_CHANNELS)), np.nan)
         self._n = np.array([k], dtype=np.int64)
         if k:
             self._t[:k], self._V[:k] = t, V
+            if G is not None:
+                self._G[:k] = G
 
-    def append(self, t: float, V: np.ndarray) -> None:
+    def append(self, t: float, V: np.ndarray, G: np.ndarray) -> None:
         if self.full:
             self.grow()
-        self._t[self._n[0]], self._V[self._n[0]] = t, V
+        self._t[self._n[0]], self._V[self._n[0]], self._G[self._n[0]] = t, V, G
         self._n[0] += 1
 
     def grow(self) -> None:
         k = int(self._n[0])
-        t, V = self._t[:k], self._V[:k]
+        t, V, G = self._t[:k], self._V[:k], self._G[:k]
         self._t = np.empty(2 * self._t.size)
         self._V = np.empty((self._t.size, 6))
-        self._t[:k], self._V[:k] = t, V
+        self._G = np.empty((self._t.size, G.shape[1]))
+        self._t[:k], self._V[:k], self._G[:k] = t, V, G
+
+    def truncate(self, k: int) -> None:
+        """Forget the entries after the first k."""
+        self._n[0] = min(k, int(self._n[0]))
+
+    def __len__(self) -> int:
+        return int(self._n[0])
 
     @property
     def full(self) -> bool:
         return int(self._n[0]) == self._t.size
 
-    def buffers(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(rec_t, rec_v, rec_n) for :func:`shapeflow.numerics.rodas.advance`."""
-        return self._t, self._V, self._n
+    def buffers(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(rec_t, rec_v, rec_n, rec_g) for :func:`shapeflow.numerics.rodas.advance`."""
+        return self._t, self._V, self._n, self._G
 
     @property
     def t(self) -> np.ndarray:
@@ -137,6 +153,10 @@ class StepRecord:
     @property
     def V(self) -> np.ndarray:
         return self._V[: self._n[0]].copy()
+
+    @property
+    def G(self) -> np.ndarray:
+        return self._G[: self._n[0]].copy()
 
 
 #: Run status values: finished, stopped by the solver, stopped by a signal or a caller.

@@ -11,12 +11,12 @@ from __future__ import annotations
 import functools
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
 from shapeflow.model.coefficients import CoefficientTable, Profiles
-from shapeflow.model.dynamics import node_velocities, rhs
+from shapeflow.model.dynamics import SHAPE_CHANNELS, node_velocities, rhs, shape_channel_weights, shape_channels_into
 from shapeflow.model.grid import Grid
 from shapeflow.model.params import ParameterError, Params
 from shapeflow.numerics import rodas
@@ -67,11 +67,13 @@ def _warm_up() -> None:
     f = rhs(y, coef, grid.dm, grid.dn)
     stats = np.zeros(rodas.N_STATS, dtype=np.int64)
     for table in (CoefficientTable(coef), Profiles({"alpha": "1 + t"}).table(Params(), grid, 1.0, n_knots=3)):
-        work = table.at(0.0)
-        rodas.advance(
-            y.copy(), f.copy(), 0.0, 1e-6, 1e-5, work, table.rows, table.knots, table.poly, grid.dm, grid.dn,
-            1e-6, 1e-9, math.inf, 1e-14, 100, stats, np.zeros(2), *StepRecord(4).buffers(), *_method(rodas.RODAS4),
-        )  # fmt: skip
+        for p in (0, 1):
+            work = table.at(0.0)
+            rodas.advance(
+                y.copy(), f.copy(), 0.0, 1e-6, 1e-5, work, table.rows, table.knots, table.poly, grid.dm, grid.dn,
+                1e-6, 1e-9, math.inf, 1e-14, 100, stats, np.zeros(2), *StepRecord(4).buffers(),
+                shape_channel_weights(grid), np.ones((p, y.size)), False, 0, *_method(rodas.RODAS4),
+            )  # fmt: skip
 
 
 def _method(tableau: rodas.Tableau) -> tuple:
@@ -95,6 +97,34 @@ def _stats(state: StepperState, t: float, tableau: rodas.Tableau) -> dict[str, o
     }
 
 
+#: Wall time [s] between the stepper's returns to Python (to poll should_stop and report progress).
+POLL_S = 0.2
+
+
+class _Pacer:
+    """Step limits for :func:`shapeflow.numerics.rodas.advance` calls that return every ~``POLL_S`` of wall
+    time (the limit adapts to the measured cost of a step; it does not change the result)."""
+
+    def __init__(self) -> None:
+        self.limit = 64
+
+    def call(self, advance: Callable[[int], tuple[int, float, float]], steps: Callable[[], int]) -> tuple[int, float, float]:
+        before, start = steps(), time.perf_counter()
+        out = advance(self.limit)
+        spent, done = time.perf_counter() - start, steps() - before
+        if done > 0:
+            self.limit = int(min(1_000_000, max(8, POLL_S * done / max(spent, 1e-9))))
+        return out
+
+
+def _record_entry(y: np.ndarray, f: np.ndarray, coef: np.ndarray, grid: Grid) -> tuple[np.ndarray, np.ndarray]:
+    """(v, Omega) at u = 0 and the shape channels with rates of state y (rate f): a record row."""
+    v, Omega = node_velocities(y, coef, grid)
+    G = np.empty(2 * len(SHAPE_CHANNELS))
+    shape_channels_into(y, f, shape_channel_weights(grid), G)
+    return np.concatenate([v[0], Omega[0]]), G
+
+
 def integrate(
     params: Params,
     grid: Grid,
@@ -114,9 +144,11 @@ def integrate(
     see :mod:`shapeflow.model.coefficients`). resume: frames done (i_out, 6 (N-1)), the stepper
     state and the step record of an earlier partial run, continued exactly.
     checkpoint(partial trajectory) is called at the first output at or after every multiple of
-    ``checkpoint_every`` [T]. should_stop() is polled after each output; a non-None reason
-    stops the run. Raises :class:`SolverFailure` (carrying the partial trajectory) when the
-    stepper fails, the state leaves the model's validity, or the run is stopped.
+    ``checkpoint_every`` [T]. The stepper returns to Python about every ``POLL_S`` seconds of
+    wall time: then progress(t) is called and should_stop() polled; a non-None reason stops the
+    run, which is returned as of its last output (exactly resumable). Raises
+    :class:`SolverFailure` (carrying the partial trajectory) when the stepper fails, the state
+    leaves the model's validity, or the run is stopped.
     """
     t_out = np.asarray(t_out, dtype=float)
     if t_out.ndim != 1 or t_out.size < 2 or np.any(np.diff(t_out) <= 0):
@@ -144,25 +176,39 @@ def integrate(
     coef = table.at(t)  # working copy: the stepper rewrites its time-dependent rows
     f = rhs(y, coef, grid.dm, grid.dn)
     if resume is None:
-        v, Omega = node_velocities(y, coef, grid)
-        record.append(t, np.concatenate([v[0], Omega[0]]))
+        record.append(t, *_record_entry(y, f, coef, grid))
     next_checkpoint = None if checkpoint_every is None else (np.floor(t / checkpoint_every) + 1) * checkpoint_every
+    weights, no_tangent, pacer = shape_channel_weights(grid), np.empty((0, y.size)), _Pacer()
 
     def partial(status: str, message: str) -> Trajectory:
         i = state.i_out
         return Trajectory(t_out[:i].copy(), Y[:i].copy(), t_out, state, _stats(state, t, tableau), status, message, record)
 
+    def step(limit: int) -> tuple[int, float, float]:
+        return rodas.advance(
+            y, f, t, state.h, float(t_out[state.i_out]), coef, table.rows, table.knots, table.poly,
+            grid.dm, grid.dn, settings.rtol, settings.atol, settings.h_max, settings.h_min,
+            settings.max_steps, state.stats, state.ctrl, *record.buffers(), weights, no_tangent, False, limit, *method,
+        )  # fmt: skip
+
     while state.i_out < t_out.size:
         start = time.perf_counter()
-        status = rodas.RECORD_FULL
-        while status == rodas.RECORD_FULL:
+        at_output = (state.h, state.ctrl.copy(), state.stats.copy(), len(record))
+        status = rodas.PAUSED
+        while status in (rodas.RECORD_FULL, rodas.PAUSED):
             if record.full:
                 record.grow()
-            status, t, state.h = rodas.advance(
-                y, f, t, state.h, float(t_out[state.i_out]), coef, table.rows, table.knots, table.poly,
-                grid.dm, grid.dn, settings.rtol, settings.atol, settings.h_max, settings.h_min,
-                settings.max_steps, state.stats, state.ctrl, *record.buffers(), *method,
-            )  # fmt: skip
+            status, t, state.h = pacer.call(step, lambda: int(state.stats[rodas.S_STEPS]))
+            if status == rodas.PAUSED:
+                if progress is not None:
+                    progress(t)
+                reason = should_stop() if should_stop is not None else None
+                if reason is not None:  # back to the last output, from where a resume continues exactly
+                    state.wall_s += time.perf_counter() - start
+                    state.h, state.ctrl, state.stats = at_output[0], at_output[1], at_output[2]
+                    record.truncate(at_output[3])
+                    t = float(t_out[state.i_out - 1])
+                    raise SolverFailure(*_failure(partial, INTERRUPTED, f"run interrupted at t={t:.6g} ({reason})"))
         state.wall_s += time.perf_counter() - start
         if status != rodas.OK:
             raise SolverFailure(*_failure(partial, FAILED, _diagnosis(status, t, state.h, y, f, grid)))
@@ -180,6 +226,46 @@ def integrate(
             checkpoint(partial(INTERRUPTED, f"checkpoint at t={t:.6g}; resume to continue"))
             next_checkpoint = (np.floor(t / checkpoint_every * (1 + 1e-12)) + 1) * checkpoint_every
     return Trajectory(t_out.copy(), Y, t_out, state, _stats(state, t, tableau), record=record)
+
+
+def tangent_flow(
+    params: Params,
+    grid: Grid,
+    y0: np.ndarray,
+    times: np.ndarray,
+    W: np.ndarray,
+    settings: SolverSettings = SolverSettings(),
+    table: CoefficientTable | None = None,
+    tangent_error: bool = False,
+) -> Iterator[tuple[float, np.ndarray, np.ndarray]]:
+    """Integrate the trajectory from y0 at times[0] together with the tangent vectors W (p, 6 (N-1))
+    of the variational equation w' = J(y) w, by the same Rosenbrock method (exact analytic
+    Jacobian; :func:`shapeflow.numerics.rodas.advance`). Yields (t, y, W) at each of times[1:]; the caller
+    may rescale or orthonormalise W in place before the next. Step sizes follow y alone (the
+    trajectory is then that of a plain run), or y and w if ``tangent_error``. Raises
+    :class:`SolverFailure` if the stepper fails."""
+    times = np.asarray(times, dtype=float)
+    table = CoefficientTable(params.coefficients(grid.n + 1)) if table is None else table
+    y = np.array(y0, dtype=float, copy=True)
+    if W.ndim != 2 or W.shape[1] != y.size or not W.flags.c_contiguous:
+        raise ParameterError(f"tangent vectors must be a C-contiguous array (p, {y.size}); got {W.shape}")
+    _warm_up()
+    tableau = rodas.METHODS[settings.method]
+    t, state = float(times[0]), StepperState(h=float(settings.h0))
+    coef = table.at(t)
+    f = rhs(y, coef, grid.dm, grid.dn)
+    no_record = StepRecord(0).buffers()
+    for k in range(1, times.size):
+        status, t, state.h = rodas.advance(
+            y, f, t, state.h, float(times[k]), coef, table.rows, table.knots, table.poly, grid.dm, grid.dn,
+            settings.rtol, settings.atol, settings.h_max, settings.h_min, settings.max_steps, state.stats,
+            state.ctrl, *no_record, np.empty((0, y.size // 6)), W, tangent_error, 0, *_method(tableau),
+        )  # fmt: skip
+        if status != rodas.OK:
+            message = _diagnosis(status, t, state.h, y, f, grid)
+            stopped = Trajectory(np.array([t]), y[None].copy(), times, state, _stats(state, t, tableau), FAILED, message)
+            raise SolverFailure(message, stopped)
+        yield t, y, W
 
 
 def _failure(partial: Callable[[str, str], Trajectory], status: str, message: str) -> tuple[str, Trajectory]:

@@ -19,6 +19,7 @@ from shapeflow.io.runfile import (
 )
 from shapeflow.model import initial
 from shapeflow.model.coefficients import Profiles, Spec
+from shapeflow.model.dynamics import SHAPE_CHANNELS
 from shapeflow.model.grid import Grid
 from shapeflow.model.initial import pack
 from shapeflow.model.params import ParameterError, Params
@@ -27,6 +28,7 @@ from shapeflow.numerics.stepping import (
     SolverFailure,
     SolverSettings,
     StepperState,
+    StepRecord,
     Trajectory,
     output_times,
 )
@@ -131,13 +133,33 @@ def resume(
     done[-1] = ds["state"].values  # exact, not rebuilt from h = e1 + w
     if done.shape[0] != stepper.i_out or not np.array_equal(ds["t"].values, t_out[: stepper.i_out]):
         raise ParameterError("the run file's frames do not match its stored schedule; it cannot be resumed")
-    resume_from = (done, stepper, record_of(ds))
+    resume_from = (done, stepper, _record_of(ds))
     return _run(params, grid, settings, profiles, t_out, None, resume_from, progress, checkpoint, checkpoint_every, should_stop)
+
+
+def _with_channels(ds: xr.Dataset, record: StepRecord | None) -> xr.Dataset:
+    """ds with the step record's shape channels: ``shape_channels``, ``shape_rates`` (step, channel)."""
+    if record is None:
+        return ds
+    G, k = record.G, len(SHAPE_CHANNELS)
+    ds = ds.assign_coords(channel=("channel", list(SHAPE_CHANNELS)))
+    ds["shape_channels"] = (("step", "channel"), G[:, :k], {"long_name": "shape channels after every step (see shapeflow.model.dynamics.SHAPE_CHANNELS)"})
+    ds["shape_rates"] = (("step", "channel"), G[:, k:], {"long_name": "time derivatives of the shape channels", "units": "1/T"})
+    return ds
+
+
+def _record_of(ds: xr.Dataset) -> StepRecord:
+    """The step record of a run Dataset, shape channels included (NaN where the file has none)."""
+    record = record_of(ds)
+    if "shape_channels" not in ds:
+        return record
+    G = np.concatenate([ds["shape_channels"].values, ds["shape_rates"].values], axis=1)
+    return StepRecord(t=record.t, V=record.V, G=G)
 
 
 def _run(params, grid, settings, profiles, t_out, y, resume_from, progress, checkpoint, checkpoint_every, should_stop) -> xr.Dataset:
     def dataset(traj: Trajectory) -> xr.Dataset:
-        return to_dataset(traj, params, grid, settings, profiles)
+        return _with_channels(to_dataset(traj, params, grid, settings, profiles), traj.record)
 
     def save_partial(partial: Trajectory) -> None:
         checkpoint(dataset(partial))
