@@ -35,6 +35,8 @@ variational equation, so that a steady shape has a negative exponent and a perio
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -270,6 +272,12 @@ class Lyapunov:
     d0: float
     discard: int
     n_blocks: int
+    method: str = "benettin"
+
+    @property
+    def relative_halfwidth(self) -> float | None:
+        """Half the 95% interval over |exponent| (None for a zero exponent)."""
+        return 0.5 * (self.ci[1] - self.ci[0]) / abs(self.exponent) if self.exponent != 0 else None
 
     @property
     def t_run(self) -> float:
@@ -278,7 +286,7 @@ class Lyapunov:
     def running(self, fraction: float) -> Lyapunov:
         """The estimate from the first ``fraction`` of the kept intervals (convergence in run length)."""
         n = self.discard + max(self.n_blocks, round(fraction * (self.rates.size - self.discard)))
-        return block_estimate(self.rates[:n], self.tau, self.d0, self.discard, self.n_blocks)
+        return block_estimate(self.rates[:n], self.tau, self.d0, self.discard, self.n_blocks, self.method)
 
     def as_dict(self) -> dict[str, object]:
         return {
@@ -287,13 +295,17 @@ class Lyapunov:
             "stderr": self.stderr,
             "tau": self.tau,
             "t_run": self.t_run,
-            "d0": self.d0,
+            "d0": self.d0 if self.method == "benettin" else None,
+            "method": self.method,
+            "relative_halfwidth": self.relative_halfwidth,
             "n_intervals": int(self.rates.size - self.discard),
             "n_blocks": self.n_blocks,
         }
 
 
-def block_estimate(rates: np.ndarray, tau: float, d0: float, discard: int, n_blocks: int) -> Lyapunov:
+def block_estimate(
+    rates: np.ndarray, tau: float, d0: float, discard: int, n_blocks: int, method: str = "benettin"
+) -> Lyapunov:
     """Mean of ``rates[discard:]`` with the Student-t 95% interval of its ``n_blocks`` block means."""
     kept = rates[discard:]
     if kept.size < 2 * n_blocks or n_blocks < 2:
@@ -302,7 +314,7 @@ def block_estimate(rates: np.ndarray, tau: float, d0: float, discard: int, n_blo
     mean = float(kept.mean())
     stderr = float(blocks.std(ddof=1) / np.sqrt(n_blocks))
     half = float(scipy.stats.t.ppf(0.975, n_blocks - 1)) * stderr
-    return Lyapunov(mean, (mean - half, mean + half), stderr, rates, tau, d0, discard, n_blocks)
+    return Lyapunov(mean, (mean - half, mean + half), stderr, rates, tau, d0, discard, n_blocks, method)
 
 
 def _l2(x: np.ndarray, dn: np.ndarray) -> float:
@@ -398,6 +410,8 @@ def tangent_rates(
     seed: int = 0,
     quotient_symmetry: bool = True,
     tangent_error: bool = False,
+    stop: Callable[[np.ndarray], bool] | None = None,
+    check_every: float = 0.1,
 ) -> np.ndarray:
     """Finite-time growth rates (M, p) [1/T] of p tangent vectors over M = t_run / tau intervals
     of length ``tau`` [T], continuing the trajectory from the last state of ``ds``: the
@@ -405,7 +419,8 @@ def tangent_rates(
     (:func:`shapeflow.solve.integrate.tangent_flow`), the vectors re-orthonormalised (QR, L2 over the
     rod) every tau; column q is ln R_qq / tau, whose mean is the (q+1)-th Lyapunov exponent.
     ``quotient_symmetry``: remove the component along the rotation about e1 (an exact neutral
-    solution) before each QR, giving the exponents of the shape dynamics."""
+    solution) before each QR, giving the exponents of the shape dynamics. ``stop(rates so far)``,
+    called every ``check_every`` [T], ends the run early (``t_run`` is then the longest)."""
     for name, value in (("t_run", t_run), ("tau", tau)):
         if not (math.isfinite(value) and value > 0):
             raise ParameterError(f"{name}={value} must be finite and > 0")
@@ -426,12 +441,64 @@ def tangent_rates(
         Q, r = _weighted_qr(W, grid.dn)
         W[:] = Q
         rates[k] = np.log(r) / tau
+        if stop is not None and (k + 1) % max(1, round(check_every / tau)) == 0 and stop(rates[: k + 1]):
+            return rates[: k + 1]
     return rates
+
+
+def lyapunov_spectrum(
+    ds: xr.Dataset, k: int, t_run: float = 0.5, tau: float = 2e-3, n_blocks: int = 10, discard: float = 0.1
+) -> dict[str, object]:
+    """The leading k Lyapunov exponents [1/T] (QR of k tangent vectors, :func:`tangent_rates`,
+    without the symmetry quotient, so the neutral rotation about e1 is among them), each with
+    its block-means 95% interval, from a run of ``t_run`` [T] continuing ``ds``."""
+    rates = tangent_rates(ds, t_run, tau, k, quotient_symmetry=False)
+    found = [block_estimate(rates[:, q], tau, 0.0, round(discard * rates.shape[0]), n_blocks, "tangent-linear QR") for q in range(k)]
+    return {
+        "exponents": [ly.exponent for ly in found],
+        "ci": [list(ly.ci) for ly in found],
+        "t_run": float(rates.shape[0] * tau),
+        "tau": tau,
+        "method": "tangent-linear, QR of k vectors, no symmetry quotient",
+    }
+
+
+def floquet_multipliers(
+    ds: xr.Dataset, k: int, period: float, n_periods: int = 10, seed: int = 0
+) -> dict[str, object]:
+    """The leading k Floquet multipliers of the periodic orbit through the last state of ``ds``
+    with (state) period ``period`` [T]: subspace iteration of the monodromy matrix on k tangent
+    vectors, each period integrated with the trajectory by the variational equation
+    (:func:`shapeflow.solve.integrate.tangent_flow`), then the Ritz values of the last period
+    (L2 inner product over the rod). Returns ``multipliers`` as (re, im) pairs, largest modulus
+    first, and ``ritz_change``: their largest change over the last period (convergence)."""
+    if not (math.isfinite(period) and period > 0):
+        raise ParameterError(f"period={period} must be finite and > 0")
+    params, grid = params_of(ds), grid_of(ds)
+    y0 = ds["state"].values
+    times = float(ds["t"].values[-1]) + period * np.arange(n_periods + 1)
+    table = profiles_of(ds).table(params, grid, float(times[-1]))
+    W = _start_vectors(grid, y0, k, seed, False)
+    weight = np.repeat(grid.dn, 6)
+    Q, ritz, change = W.copy(), np.zeros(k, complex), math.inf
+    for _, _, W in tangent_flow(params, grid, y0, times, W, settings_of(ds), table):
+        mu = np.linalg.eigvals((Q * weight) @ W.T)
+        mu = mu[np.argsort(-np.abs(mu))]
+        change, ritz = float(np.max(np.abs(mu - ritz))), mu
+        Q = _weighted_qr(W, grid.dn)[0]
+        W[:] = Q
+    return {"multipliers": [[float(m.real), float(m.imag)] for m in ritz], "period": period, "n_periods": n_periods, "ritz_change": change}
+
+
+#: Default target of :func:`tangent_lyapunov`: half the 95% interval over |exponent|.
+LYAPUNOV_TARGET = 0.15
+#: Longest and shortest default run of :func:`tangent_lyapunov` [T].
+LYAPUNOV_T_MAX, LYAPUNOV_T_MIN = 8.0, 0.5
 
 
 def tangent_lyapunov(
     ds: xr.Dataset,
-    t_run: float,
+    t_run: float | None = None,
     tau: float = 2e-3,
     settings: SolverSettings | None = None,
     seed: int = 0,
@@ -439,14 +506,31 @@ def tangent_lyapunov(
     n_blocks: int = 10,
     quotient_symmetry: bool = True,
     tangent_error: bool = False,
+    target: float = LYAPUNOV_TARGET,
 ) -> Lyapunov:
     """Largest Lyapunov exponent [1/T] by the variational equation (:func:`tangent_rates` with one
     vector), with the block-means 95% interval of :func:`block_estimate` (``discard`` fraction
-    of the intervals dropped as the alignment transient)."""
+    of the intervals dropped as the alignment transient). ``t_run`` [T]: the length of the run;
+    default: until the interval's half-width is within ``target`` of the exponent (checked
+    every 0.25 T from ``LYAPUNOV_T_MIN``, at most ``LYAPUNOV_T_MAX``)."""
     if not 0.0 <= discard < 1.0:
         raise ParameterError(f"discard={discard} must be in [0, 1)")
-    rates = tangent_rates(ds, t_run, tau, 1, settings, seed, quotient_symmetry, tangent_error)[:, 0]
-    return block_estimate(rates, tau, 0.0, round(discard * rates.size), n_blocks)
+
+    def estimate(rates: np.ndarray) -> Lyapunov:
+        return block_estimate(rates, tau, 0.0, round(discard * rates.size), n_blocks, "tangent-linear")
+
+    def precise(rates: np.ndarray) -> bool:
+        if rates.size * tau < LYAPUNOV_T_MIN * (1 - 1e-9):
+            return False
+        half = estimate(rates).relative_halfwidth
+        return half is not None and half <= target
+
+    adaptive = t_run is None
+    rates = tangent_rates(
+        ds, LYAPUNOV_T_MAX if adaptive else t_run, tau, 1, settings, seed, quotient_symmetry, tangent_error,
+        stop=precise if adaptive else None, check_every=0.25,
+    )[:, 0]  # fmt: skip
+    return estimate(rates)
 
 
 # ----------------------------------------------------------------------------
@@ -473,6 +557,7 @@ class Attractor:
     amplitude: float
     period: Period | None = None
     lyapunov: Lyapunov | None = None
+    aperiodic: bool = False
 
     def as_dict(self) -> dict[str, object]:
         return {
@@ -515,7 +600,10 @@ def _growth_rate(ds: xr.Dataset, grid: Grid) -> float:
 def _aperiodic(lyapunov: Lyapunov | None, omega: float, settings: ClassifierSettings) -> tuple[str, str]:
     """Class of aperiodic dynamics of oscillation rate omega [1/T] from the largest exponent."""
     if lyapunov is None:
-        return "undetermined", "time-dependent and aperiodic in the window; no Lyapunov exponent computed"
+        return "undetermined", (
+            "time-dependent and aperiodic in the window; no Lyapunov exponent computed "
+            "(shapeflow summary computes one unless --no-lyapunov)"
+        )
     lo, hi = lyapunov.ci
     found = f"largest Lyapunov exponent {lyapunov.exponent:.4g} in [{lo:.4g}, {hi:.4g}]"
     zero = settings.lyapunov_tol * omega
@@ -525,7 +613,7 @@ def _aperiodic(lyapunov: Lyapunov | None, omega: float, settings: ClassifierSett
         return "quasi_periodic", f"aperiodic, {found} within +-{zero:.3g} (zero)"
     if hi < 0:
         return "undetermined", f"aperiodic in the window, yet {found} < 0: still converging"
-    return "undetermined", f"aperiodic, {found} not resolved to +-{zero:.3g}: run the exponent longer"
+    return "undetermined", f"aperiodic, {found} not resolved to +-{zero:.3g}: run the exponent longer (--lyapunov-t)"
 
 
 @dataclass(frozen=True)
@@ -639,21 +727,38 @@ def classify(
     if period is not None:
         reason = f"Poincaré section recurs to {period.recurrence:.2g} over {period.n_periods} periods"
         return Attractor("limit_cycle", reason, period=period, **common)
-    return Attractor(*_aperiodic(lyapunov, omega, settings), **common)
+    return Attractor(*_aperiodic(lyapunov, omega, settings), aperiodic=True, **common)
 
 
-def attractor_summary(ds: xr.Dataset, lyapunov: Lyapunov | None = None) -> dict[str, object]:
+def attractor_summary(
+    ds: xr.Dataset, lyapunov: Lyapunov | None = None, compute_lyapunov: bool = False, lyapunov_t: float | None = None
+) -> dict[str, object]:
     """The keys ``shapeflow summary --json`` adds: ``classification`` (invariant rule),
-    ``classification_paper``, ``period`` [T] of the shape (None if none), ``frame_period`` [T],
-    ``amplitude`` [1/L], ``classification_reason``, and ``lyapunov`` (None if not computed)."""
+    ``classification_paper``, ``period`` [T] of the shape and ``period_error`` (standard error)
+    (None if none), ``frame_period`` [T] and ``frame_period_error``, ``amplitude`` [1/L],
+    ``classification_reason``, and ``lyapunov`` (None if not computed). With
+    ``compute_lyapunov``, aperiodic dynamics get the largest exponent by the variational
+    equation (:func:`tangent_lyapunov`, ``lyapunov_t`` [T] long, default: to +-15%)."""
     attractor = classify(ds, lyapunov=lyapunov)
+    wall = None
+    if lyapunov is None and compute_lyapunov and attractor.aperiodic:
+        start = time.perf_counter()
+        lyapunov = tangent_lyapunov(ds, lyapunov_t)
+        wall = time.perf_counter() - start
+        attractor = classify(ds, lyapunov=lyapunov)
     p = attractor.period
-    return {
+    q = None if p is None or p.frame_period is None else round(p.frame_period / p.period)
+    out = {
         "classification": attractor.classification,
         "classification_reason": attractor.reason,
         "classification_paper": paper_classification(ds),
         "period": None if p is None else p.period,
+        "period_error": None if p is None else p.error,
         "frame_period": None if p is None else p.frame_period,
+        "frame_period_error": None if q is None else q * p.error,
         "amplitude": attractor.amplitude,
         "lyapunov": None if lyapunov is None else lyapunov.as_dict(),
     }
+    if wall is not None:
+        out["lyapunov"]["wall_s"] = wall
+    return out

@@ -12,24 +12,43 @@ from shapeflow.io.runfile import grid_of
 from shapeflow.model.grid import mean_speed
 
 
-def _mean_and_spread(a: np.ndarray, weights: np.ndarray) -> tuple[float, float]:
-    """The rod's mean of |a| (:func:`shapeflow.model.grid.mean_speed`) and the relative spread of |a|, a (N+1, 3)."""
+#: Units of the summary's keys (lengths in L, times in T = gT L^4 / kR_perp); absent: dimensionless.
+UNITS = {
+    "t_end": "T", "speed_mean": "L/T", "angular_speed_mean": "1/T", "kappa_bar": "1", "kappa_max": "1/L",
+    "dkappa_dt_mean": "1/(L T)", "solver_wall_s": "s", "com_speed": "L/T", "rotation_rate": "1/T",
+    "end_to_end_distance": "L", "period": "T", "period_error": "T", "frame_period": "T",
+    "frame_period_error": "T", "amplitude": "1/L^(1/2)", "com_velocity": "L/T", "angular_velocity": "1/T",
+}  # fmt: skip
+
+#: Relative size below which a mean rate is round-off: |Omega| < ROUND_OFF (|v| / L + 1 / T).
+ROUND_OFF = 1e-9
+
+
+def _mean_and_spread(a: np.ndarray, weights: np.ndarray, scale: float) -> tuple[float, float | None]:
+    """The rod's mean of |a| (:func:`shapeflow.model.grid.mean_speed`) and the relative spread of
+    |a|, a (N+1, 3); the spread is None where the mean is below ROUND_OFF * scale (a spread of
+    round-off means nothing)."""
     x = np.linalg.norm(a, axis=-1)
     mean = mean_speed(a, weights)
-    return mean, float((x.max() - x.min()) / mean) if mean > 0 else 0.0
+    return mean, float((x.max() - x.min()) / mean) if mean > ROUND_OFF * scale else None
 
 
-def summary(ds: xr.Dataset) -> dict[str, object]:
+def summary(
+    ds: xr.Dataset, lyapunov: bool = False, lyapunov_t: float | None = None
+) -> dict[str, object]:
     """Scalar observables at the final time (``speed_*`` = |v| over the rod, its mean with the
     quadrature weights, ``angular_speed_*`` = |Omega|, ``kappa_bar`` = integral of kappa du, ``kappa_max``), ``dkappa_dt_mean`` over the
     rod and the last 10% of the run, the solver's cost and status, the rigid motion in the
     lab from the reconstruction (``com_speed``, ``rotation_rate``, over the last 10%), and the
-    attractor (``classification``, ``period``, ``lyapunov``: see :mod:`shapeflow.analysis.attractors`)."""
+    attractor (``classification``, ``period``, ``lyapunov``: see :mod:`shapeflow.analysis.attractors`).
+    Spreads of speeds that are round-off are None, with a ``*_note``. ``lyapunov``: compute the
+    largest Lyapunov exponent of aperiodic dynamics (by the variational equation, ``lyapunov_t``
+    [T] long, default: until its 95% interval is within +-15%). Units: :data:`UNITS`."""
     grid = grid_of(ds)
     last = ds.isel(t=-1)
     kappa = last["kappa"].values
-    speed_mean, speed_spread = _mean_and_spread(last["v"].values, grid.weights)
-    ang_mean, ang_spread = _mean_and_spread(last["Omega"].values, grid.weights)
+    speed_mean, speed_spread = _mean_and_spread(last["v"].values, grid.weights, 1.0)
+    ang_mean, ang_spread = _mean_and_spread(last["Omega"].values, grid.weights, speed_mean / grid.L + 1.0)
     config = json.loads(ds.attrs["config_json"])
     stats = config["stats"]
     out: dict[str, object] = {
@@ -41,6 +60,8 @@ def summary(ds: xr.Dataset) -> dict[str, object]:
         "speed_spread": speed_spread,
         "angular_speed_mean": ang_mean,
         "angular_speed_spread": ang_spread,
+        **({} if ang_spread is not None else {"angular_speed_spread_note": "not meaningful: the rod does not rotate (|Omega| is round-off)"}),
+        **({} if speed_spread is not None else {"speed_spread_note": "not meaningful: the rod does not move (|v| is round-off)"}),
         "kappa_bar": float(grid.integrate(kappa)),
         "kappa_max": float(kappa.max()),
         "dkappa_dt_mean": float(np.mean(np.abs(kappa_rate(ds, window(ds))))),
@@ -56,27 +77,52 @@ def summary(ds: xr.Dataset) -> dict[str, object]:
         attractor_summary,  # attractors builds on this module
     )
 
-    out.update(attractor_summary(ds))
+    out.update(attractor_summary(ds, compute_lyapunov=lyapunov, lyapunov_t=lyapunov_t))
     return out
-
-
-#: Largest body rotation between saved frames [rad] for which the reconstruction is trusted.
-MAX_TURN_PER_FRAME = np.pi / 4
 
 
 def _rigid_motion(ds: xr.Dataset) -> dict[str, object]:
     """Lab-frame observables from a reconstruction of the last 10% of the run (started there,
-    so that the initial fast transient never enters); None (with a note) when the window has
-    fewer than 3 frames or the rod turns more than MAX_TURN_PER_FRAME between saved frames."""
+    so that the initial fast transient never enters), from the solver's step record (whatever
+    the output schedule); None (with a note) when the window has fewer than 2 frames, or, for
+    files without the record, when the rod turns more than MAX_TURN_PER_FRAME between frames."""
     from shapeflow.analysis.reconstruct import (
         reconstruction_summary,  # reconstruct builds on this module
     )
 
     none = {"com_speed": None, "rotation_rate": None}
     last = ds.isel(t=window(ds))
-    if last.sizes["t"] < 3:
-        return none | {"rigid_motion_note": "fewer than 3 frames in the last 10% of the run; save more outputs"}
-    turn = float(np.max(np.linalg.norm(last["Omega"].values[:, 0], axis=-1)) * np.max(np.diff(last["t"].values)))
-    if turn > MAX_TURN_PER_FRAME:
-        return none | {"rigid_motion_note": f"frames too far apart: the rod turns up to {turn:.3g} rad between them; save more outputs"}
+    if last.sizes["t"] < 2:
+        return none | {"rigid_motion_note": "fewer than 2 frames in the last 10% of the run; save more outputs (--n-out)"}
+    if "t_step" not in ds.coords:
+        turn = float(np.max(np.linalg.norm(last["Omega"].values[:, 0], axis=-1)) * np.max(np.diff(last["t"].values)))
+        if turn > MAX_TURN_PER_FRAME:
+            return none | {"rigid_motion_note": f"frames too far apart: the rod turns up to {turn:.3g} rad between them; save more outputs (--n-out)"}
     return reconstruction_summary(last.drop_vars(["r", "frames"], errors="ignore"), window=slice(None))
+
+
+def extended_summary(
+    ds: xr.Dataset, lyapunov: bool = True, lyapunov_t: float | None = None, spectrum: int = 0, floquet: int = 0
+) -> dict[str, object]:
+    """:func:`summary` (with the Lyapunov exponent of aperiodic runs unless ``lyapunov`` is
+    False), plus the leading ``spectrum`` Lyapunov exponents (``lyapunov_spectrum``, over
+    ``lyapunov_t`` or 0.5 T) and, for a limit cycle, the leading ``floquet`` Floquet multipliers
+    over its frame period (``floquet``; None with ``floquet_note`` otherwise)."""
+    from shapeflow.analysis import attractors
+
+    out = summary(ds, lyapunov, lyapunov_t)
+    if spectrum:
+        out["lyapunov_spectrum"] = attractors.lyapunov_spectrum(ds, spectrum, 0.5 if lyapunov_t is None else lyapunov_t)
+    if floquet:
+        period = out["frame_period"] or out["period"]
+        if out["classification"] != "limit_cycle" or period is None:
+            out["floquet"] = None
+            out["floquet_note"] = f"Floquet multipliers need a limit cycle; the run is {out['classification']}"
+        else:
+            out["floquet"] = attractors.floquet_multipliers(ds, floquet, period)
+    return out
+
+
+#: Largest body rotation between saved frames [rad] for which the reconstruction is trusted
+#: (files without the solver's step record only).
+MAX_TURN_PER_FRAME = np.pi / 4

@@ -55,8 +55,15 @@ def main_options(
     """Shape-space dynamics of nonreciprocal active rods."""
 
 
+#: Least wall time [s] between two plain progress lines (stderr not a terminal).
+PROGRESS_LINE_S = 1.0
+
+
 def _progress_bar(t_end: float, quiet: bool):
-    """A context manager yielding progress(t) for the integrator (a rich bar on stderr)."""
+    """A context manager yielding progress(t) for the integrator (called every ~0.2 s of wall
+    time): a rich bar on a terminal stderr, removed when the run ends or fails (no stale line);
+    otherwise plain lines "t = ... / ... T (..%), ... s" at most every PROGRESS_LINE_S, for logs."""
+    import time
     from contextlib import contextmanager
 
     from rich.console import Console
@@ -73,6 +80,17 @@ def _progress_bar(t_end: float, quiet: bool):
         if quiet:
             yield None
             return
+        if not sys.stderr.isatty():
+            start, last = time.monotonic(), [-math.inf]
+
+            def line(t: float) -> None:
+                now = time.monotonic()
+                if now - last[0] >= PROGRESS_LINE_S:
+                    last[0] = now
+                    print(f"t = {t:.6g} / {t_end:.6g} T ({100 * t / t_end:.1f}%), {now - start:.0f} s", file=sys.stderr, flush=True)
+
+            yield line
+            return
         columns = (
             TextColumn("integrating"),
             BarColumn(),
@@ -80,7 +98,7 @@ def _progress_bar(t_end: float, quiet: bool):
             TimeElapsedColumn(),
             TimeRemainingColumn(),
         )
-        with Progress(*columns, console=Console(stderr=True), transient=False) as progress:
+        with Progress(*columns, console=Console(stderr=True), transient=True) as progress:
             task = progress.add_task("run", total=t_end)
             yield lambda t: progress.update(task, completed=t)
 
@@ -274,18 +292,51 @@ def run(
 def summary(
     path: Annotated[Path, typer.Argument(help="A run file written by 'shapeflow run'.")],
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+    no_lyapunov: Annotated[
+        bool, typer.Option("--no-lyapunov", help="Skip the Lyapunov exponent of aperiodic runs (computed by default).")
+    ] = False,
+    lyapunov_t: Annotated[
+        Optional[float],
+        typer.Option(help="Length [T] of the Lyapunov run [default: until its 95% interval is within +-15%, at most 8 T]."),
+    ] = None,
+    lyapunov_spectrum: Annotated[
+        int, typer.Option(help="Also the leading K Lyapunov exponents (QR of K tangent vectors), 0: none.")
+    ] = 0,
+    floquet: Annotated[
+        int, typer.Option(help="Also the leading K Floquet multipliers of a limit cycle, 0: none.")
+    ] = 0,
 ) -> None:
-    """Print the observables of a run (speed, rotation, curvature, solver cost)."""
-    from shapeflow.analysis.summary import summary as compute_summary
+    """Print the observables of a run (speed, rotation, curvature, solver cost, attractor)."""
+    from shapeflow.analysis.summary import UNITS, extended_summary
     from shapeflow.io.runfile import load
 
-    result = compute_summary(load(path))
+    if lyapunov_t is not None and not (math.isfinite(lyapunov_t) and lyapunov_t > 0):
+        raise ParameterError(f"--lyapunov-t={lyapunov_t} must be finite and > 0")
+    for name, k in (("--lyapunov-spectrum", lyapunov_spectrum), ("--floquet", floquet)):
+        if not 0 <= k <= 64:
+            raise ParameterError(f"{name}={k} must be in [0, 64]")
+    result = extended_summary(load(path), not no_lyapunov, lyapunov_t, lyapunov_spectrum, floquet)
     if as_json:
         typer.echo(json.dumps(result))
         return
     for key, value in result.items():
-        if not isinstance(value, dict):
-            typer.echo(f"{key:>22}  {value:.6g}" if isinstance(value, float) else f"{key:>22}  {value}")
+        if isinstance(value, dict):
+            continue
+        unit = f" {UNITS[key]}" if key in UNITS and value is not None else ""
+        typer.echo(f"{key:>22}  {value:.6g}{unit}" if isinstance(value, float) else f"{key:>22}  {value}{unit}")
+    for key in ("lyapunov", "lyapunov_spectrum", "floquet"):
+        if isinstance(result.get(key), dict):
+            typer.echo(f"{key:>22}  {_describe(key, result[key])}")
+
+
+def _describe(key: str, d: dict) -> str:
+    """One line for the Lyapunov / Floquet results of the summary."""
+    if key == "lyapunov":
+        lo, hi = d["ci"]
+        return f"{d['exponent']:.4g} 1/T, 95% interval [{lo:.4g}, {hi:.4g}] ({d['method']}, run {d['t_run']:.3g} T)"
+    if key == "lyapunov_spectrum":
+        return ", ".join(f"{x:.4g}" for x in d["exponents"]) + f" 1/T (run {d['t_run']:.3g} T)"
+    return ", ".join(f"{abs(complex(*m)):.4g}" for m in d["multipliers"]) + f" (|multipliers| over {d['period']:.4g} T)"
 
 
 #: The demo's runs: preset and final time [T].
