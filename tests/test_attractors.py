@@ -14,10 +14,11 @@ import xarray as xr
 
 import shapeflow as sf
 from shapeflow.analysis import attractors as at
-from shapeflow.io.runfile import coefficients_of
+from shapeflow.io.runfile import coefficients_of, grid_of, params_of
 from shapeflow.model import dynamics, initial
 from shapeflow.model.params import ParameterError
 from shapeflow.solve import stability
+from shapeflow.solve.integrate import integrate, tangent_flow
 
 STEADY = {"straight": ("straight", 0.5), "u-shape": ("fixed_point", 0.5), "hairpin": ("fixed_point", 0.6)}
 
@@ -285,3 +286,108 @@ def test_chaos_preset_has_a_positive_converged_lyapunov_exponent():
     vague = at.block_estimate(rng.normal(0.0, 100 * zero, 400), 2e-3, 1e-6, 0, 10)
     assert at.classify(ds, lyapunov=resolved).classification == "quasi_periodic"
     assert at.classify(ds, lyapunov=vague).classification == "undetermined"
+
+
+# ----------------------------------------------------------------------------
+# Tangent-linear (variational) exponents, spectrum, Floquet multipliers
+# ----------------------------------------------------------------------------
+
+SOFT = dict(kT_par=1, kT_perp=1, kR_par=1, kR_perp=1, gT=1, gR=1, alpha=3, beta=1, delta=2, eps=0.5)
+
+
+def _soft_flow(settings: sf.SolverSettings, tangent_error: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """y and one tangent vector at t = 0.5 on a rod with O(1) stiffnesses and drags."""
+    grid = sf.Grid(8)
+    rng = np.random.default_rng(0)
+    y0 = 0.2 * rng.standard_normal(grid.n_unknowns)
+    W = np.ascontiguousarray(rng.standard_normal((1, grid.n_unknowns)))
+    (_, y, W), = list(tangent_flow(sf.Params(**SOFT), grid, y0, np.array([0.0, 0.5]), W, settings, tangent_error=tangent_error))
+    return y.copy(), W[0].copy()
+
+
+def test_tangent_vector_is_the_derivative_of_the_flow():
+    """w(t) = d y(t) / d y0 . w0: against a central difference of two tightly integrated trajectories."""
+    grid = sf.Grid(8)
+    rng = np.random.default_rng(0)
+    y0 = 0.2 * rng.standard_normal(grid.n_unknowns)
+    w0 = rng.standard_normal(grid.n_unknowns)
+    tight = sf.SolverSettings(rtol=1e-12, atol=1e-14)
+    _, w = _soft_flow(sf.SolverSettings(rtol=1e-12, atol=1e-14), tangent_error=True)
+    e = 1e-5
+    ends = [integrate(sf.Params(**SOFT), grid, y0 + s * e * w0, np.array([0.0, 0.5]), tight).Y[-1] for s in (1, -1)]
+    fd = (ends[0] - ends[1]) / (2 * e)
+    assert np.abs(w - fd).max() < 1e-6 * np.abs(fd).max()
+
+
+@pytest.mark.parametrize("method, order", [("rodas4", 4), ("rodas5", 5)])
+def test_tangent_integration_converges_at_the_design_order(method, order):
+    """Fixed steps (error test off): the tangent vector's error at t = 0.5 falls like h^order,
+    as the trajectory's does (the exact block-triangular Jacobian, H = J'(y)[w] included)."""
+    _, reference = _soft_flow(sf.SolverSettings(rtol=1e-13, atol=1e-15), tangent_error=True)
+    errors = []
+    for steps in (256, 512, 1024):
+        h = 0.5 / steps
+        _, w = _soft_flow(sf.SolverSettings(rtol=0.1, atol=1.0, h0=0.999 * h, h_max=h, h_min=1e-16, method=method))
+        errors.append(np.abs(w - reference).max())
+    observed = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all((observed > order - 0.3) & (observed < order + 0.6)), observed
+
+
+def test_tangent_vectors_leave_the_trajectory_bit_identical(steady_runs):
+    ds = steady_runs["hairpin"]
+    params, grid = params_of(ds), grid_of(ds)
+    times = np.linspace(0.6, 0.62, 5)
+    plain = integrate(params, grid, ds["state"].values, times).Y[1:]
+    W = np.ascontiguousarray(np.random.default_rng(0).standard_normal((2, grid.n_unknowns)))
+    with_tangents = np.array([y.copy() for _, y, _ in tangent_flow(params, grid, ds["state"].values, times, W)])
+    np.testing.assert_array_equal(with_tangents, plain)
+
+
+@pytest.mark.parametrize("name", ["u-shape", "hairpin"])
+def test_tangent_exponent_of_a_fixed_point_is_its_leading_nontrivial_eigenvalue(small_steady_runs, name):
+    ds = small_steady_runs[name]
+    expected, _ = leading_nontrivial_eigenvalue(ds)
+    ly = at.tangent_lyapunov(ds, t_run=0.2, tau=4e-3)
+    assert ly.method == "tangent-linear" and ly.ci[1] < 0
+    assert ly.exponent == pytest.approx(expected, rel=2e-3)
+
+
+def test_tangent_exponent_of_the_straight_rod_is_the_stability_modules_leading_eigenvalue(steady_runs):
+    """alpha = 30 < 4 pi^2: the straight rod is stable; the exponent of the full model (N = 100)
+    equals the leading eigenvalue of the filament-limit operator of the stability module."""
+    ds = steady_runs["straight"]
+    p = sf.Params.preset("straight")
+    expected = float(stability.spectrum(complex(p.beta, p.delta), complex(p.alpha, -p.eps))[0].real)
+    ly = at.tangent_lyapunov(ds, t_run=0.1, tau=2e-3)
+    assert expected < 0 and ly.ci[1] < 0
+    assert ly.exponent == pytest.approx(expected, rel=0.02)
+
+
+def test_limit_cycle_tangent_exponent_is_zero_and_its_spectrum_has_two_neutral_directions():
+    ds = sf.simulate(sf.Params.preset("limit-cycle"), 0.5)
+    period = at.classify(ds).period.period
+    ly = at.tangent_lyapunov(ds, t_run=0.6)
+    assert ly.ci[0] < 0.0 < ly.ci[1] and abs(ly.exponent) * period < 0.1  # far below one e-fold per period
+    spectrum = at.lyapunov_spectrum(ds, 3, t_run=0.6)
+    lo, hi = np.array(spectrum["ci"]).T
+    assert lo[0] < 0 < hi[0] and lo[1] < 0 < hi[1], spectrum  # the phase and the rotation about e1
+    assert hi[2] < 0 and abs(spectrum["exponents"][1]) * period < 0.1
+
+
+def test_limit_cycle_floquet_multipliers_phase_rotation_and_the_rest_inside():
+    ds = sf.simulate(sf.Params.preset("limit-cycle"), 0.5)
+    p = at.classify(ds).period
+    found = at.floquet_multipliers(ds, 4, p.frame_period)
+    mu = np.array([complex(*m) for m in found["multipliers"]])
+    assert np.abs(mu[:2] - 1).max() < 1e-3, mu  # the phase and the rotation symmetry
+    assert np.all(np.abs(mu[2:]) < 0.5), mu
+
+
+@pytest.mark.slow
+def test_tangent_and_benettin_exponents_of_the_chaos_preset_agree():
+    ds = sf.simulate(sf.Params.preset("chaos"), 0.5)
+    tangent = at.tangent_lyapunov(ds, t_run=0.4)
+    benettin = at.largest_lyapunov(ds, t_run=0.4)
+    assert tangent.ci[0] > 0 and benettin.ci[0] > 0
+    assert tangent.ci[0] < benettin.ci[1] and benettin.ci[0] < tangent.ci[1]  # the intervals overlap
+    assert abs(tangent.exponent - benettin.exponent) < 2 * math.hypot(tangent.stderr, benettin.stderr)

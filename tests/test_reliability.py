@@ -254,3 +254,32 @@ def test_fuzzed_cli_never_crashes_and_writes_nothing_on_refusal(tmp_path, choice
         assert result.stderr.strip(), "a refusal must say why"
     if result.exit_code == 0:
         assert sf.load(out).attrs["status"] == "complete"
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_signal_stops_a_run_between_outputs_within_a_second_with_progress_in_logs(tmp_path, sig, code):
+    """--t-end 1e9 with the default 200 outputs: no output is ever reached, yet the run reports
+    its simulated time in plain lines (stderr is not a terminal) at least every second and has
+    stopped and written a valid, resumable file within a second of the signal."""
+    out = tmp_path / "long.nc"
+    process = cli("run", "--preset", "limit-cycle", "--t-end", "1e9", "--out", str(out))
+    lines, stamps = [], []
+    while len(lines) < 3:
+        line = process.stderr.readline()
+        assert line, "the run ended before it reported progress"
+        if line.startswith("t = "):
+            lines.append(line)
+            stamps.append(time.monotonic())
+    assert max(np.diff(stamps)) < 1.5  # at least about every second
+    times = [float(line.split()[2]) for line in lines]
+    assert 0 < times[0] < times[1] < times[2] < 1e9  # simulated time advances
+    assert not out.exists()
+    sent = time.monotonic()
+    process.send_signal(sig)
+    while not out.exists() and time.monotonic() - sent < 60:
+        time.sleep(0.01)
+    assert time.monotonic() - sent < 1.0  # stopped and written (the interpreter's exit comes after)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == code and "interrupted" in stderr
+    ds = sf.load(out)
+    assert ds.attrs["status"] == "interrupted" and ds.sizes["t"] == 1

@@ -105,6 +105,18 @@ def _progress_bar(t_end: float, quiet: bool):
     return bar()
 
 
+def _load_writer() -> None:
+    """Import the file writer's whole chain now (xarray's NetCDF backend loads h5py and dask on
+    its first write, about a second), so that a run stopped by a signal is written at once."""
+    import io
+
+    import xarray as xr
+
+    from shapeflow.io.runfile import ENGINE
+
+    xr.Dataset({"x": ("i", [0.0])}).to_netcdf(io.BytesIO(), engine=ENGINE)
+
+
 def _split_activities(activities: dict[str, str | None], profile: list[str]) -> tuple[dict[str, float], dict[str, object]]:
     """Numbers become parameters, anything else an expression profile; NAME=EXPR adds profiles.
     Expressions are parsed here (errors name the option); a field given twice is refused."""
@@ -266,6 +278,7 @@ def run(
                 profiles=table, **hooks,
             )  # fmt: skip
 
+    _load_writer()
     with _progress_bar(t_total, quiet) as progress, StopOnSignal() as stop:
         try:
             ds = start(

@@ -144,9 +144,10 @@ def integrate(
     see :mod:`shapeflow.model.coefficients`). resume: frames done (i_out, 6 (N-1)), the stepper
     state and the step record of an earlier partial run, continued exactly.
     checkpoint(partial trajectory) is called at the first output at or after every multiple of
-    ``checkpoint_every`` [T]. The stepper returns to Python about every ``POLL_S`` seconds of
-    wall time: then progress(t) is called and should_stop() polled; a non-None reason stops the
-    run, which is returned as of its last output (exactly resumable). Raises
+    ``checkpoint_every`` [T]. should_stop() is polled after each output and, between outputs,
+    whenever ``POLL_S`` seconds of wall time have passed since the last poll (the stepper returns
+    to Python that often; progress(t) is then called too); a non-None reason stops the run,
+    which is returned as of its last output (exactly resumable). Raises
     :class:`SolverFailure` (carrying the partial trajectory) when the stepper fails, the state
     leaves the model's validity, or the run is stopped.
     """
@@ -179,6 +180,7 @@ def integrate(
         record.append(t, *_record_entry(y, f, coef, grid))
     next_checkpoint = None if checkpoint_every is None else (np.floor(t / checkpoint_every) + 1) * checkpoint_every
     weights, no_tangent, pacer = shape_channel_weights(grid), np.empty((0, y.size)), _Pacer()
+    last_poll = time.perf_counter()
 
     def partial(status: str, message: str) -> Trajectory:
         i = state.i_out
@@ -199,7 +201,8 @@ def integrate(
             if record.full:
                 record.grow()
             status, t, state.h = pacer.call(step, lambda: int(state.stats[rodas.S_STEPS]))
-            if status == rodas.PAUSED:
+            if status == rodas.PAUSED and time.perf_counter() - last_poll >= POLL_S:
+                last_poll = time.perf_counter()
                 if progress is not None:
                     progress(t)
                 reason = should_stop() if should_stop is not None else None
@@ -220,6 +223,7 @@ def integrate(
         if progress is not None and (state.i_out % settings.chunk == 0 or state.i_out == t_out.size):
             progress(t)
         reason = should_stop() if should_stop is not None else None
+        last_poll = time.perf_counter()
         if reason is not None and state.i_out < t_out.size:
             raise SolverFailure(*_failure(partial, INTERRUPTED, f"run interrupted at t={t:.6g} ({reason})"))
         if next_checkpoint is not None and t >= next_checkpoint * (1 - 1e-12) and state.i_out < t_out.size:
