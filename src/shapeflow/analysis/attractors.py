@@ -40,7 +40,6 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-import scipy.stats
 import xarray as xr
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
@@ -307,6 +306,8 @@ def block_estimate(
     rates: np.ndarray, tau: float, d0: float, discard: int, n_blocks: int, method: str = "benettin"
 ) -> Lyapunov:
     """Mean of ``rates[discard:]`` with the Student-t 95% interval of its ``n_blocks`` block means."""
+    import scipy.stats  # ~0.5 s to import: only where an interval is made
+
     kept = rates[discard:]
     if kept.size < 2 * n_blocks or n_blocks < 2:
         raise ParameterError(f"{kept.size} intervals cannot make {n_blocks} blocks (>= 2 each, >= 2 blocks)")
