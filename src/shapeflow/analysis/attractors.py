@@ -603,7 +603,7 @@ def _aperiodic(lyapunov: Lyapunov | None, omega: float, settings: ClassifierSett
     if lyapunov is None:
         return "undetermined", (
             "time-dependent and aperiodic in the window; no Lyapunov exponent computed "
-            "(shapeflow summary computes one unless --no-lyapunov)"
+            "(shapeflow summary computes one unless --no-lyapunov; in Python summary(ds, lyapunov=True))"
         )
     lo, hi = lyapunov.ci
     found = f"largest Lyapunov exponent {lyapunov.exponent:.4g} in [{lo:.4g}, {hi:.4g}]"
