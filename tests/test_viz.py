@@ -139,7 +139,7 @@ def test_pca_projection_of_the_limit_cycle_is_a_closed_loop(cycle_run):
     ax = plot.pca_projection(ds, k=2)
     points = np.concatenate([s[:1] for s in ax.collections[0].get_segments()])
     size = np.ptp(points, axis=0).max()
-    period = sf.analysis.attractors.classify(ds).period.period
+    period = plot.oscillation_period(ds)  # Pi2, Pi3 repeat after the frame period (two shape periods)
     t = ds["t"].values[-points.shape[0] - 1 : -1]
     later = [np.interp(t[0] + period, t, points[:, j]) for j in range(2)]
     assert np.linalg.norm(later - points[0]) < 0.03 * size
