@@ -10,6 +10,12 @@ Jacobian, one block LU and, per stage, one right-hand side and one block solve. 
 stage is the embedded error estimate; step sizes follow the standard controller with
 Gustafsson's predictive correction. Every output time is a step end (no interpolation:
 the stiff strain fields would amplify interpolation errors into the velocities).
+
+The same step optionally records the base velocities and a few shape channels after every
+accepted step, advances tangent vectors of the variational equation w' = J(y) w with the
+trajectory (the augmented Jacobian [[J, 0], [J'(y)[w], J]] reuses the one factorisation; see
+:func:`advance`), and returns to the caller after a given number of steps so that it can poll
+for signals; none of these changes the trajectory.
 """
 
 from __future__ import annotations
