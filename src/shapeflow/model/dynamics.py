@@ -420,9 +420,7 @@ def shape_channel_weights(grid: Grid) -> np.ndarray:
     from numpy.polynomial import legendre
 
     x = 2.0 * grid.u / grid.L - 1.0
-    w = np.zeros(grid.n + 1)
-    w[:-1] += 0.5 * grid.dm
-    w[1:] += 0.5 * grid.dm
+    w = grid.weights
     P = np.array([legendre.legval(x, np.eye(4)[m]) for m in range(4)])
     mid = 0.5 * (x[1:-2] + x[2:-1])
     out = np.zeros((8, grid.n - 1))
