@@ -310,7 +310,7 @@ def summary(
     ] = False,
     lyapunov_t: Annotated[
         Optional[float],
-        typer.Option(help="Length [T] of the Lyapunov run [default: until its 95% interval is within +-15%, at most 8 T]."),
+        typer.Option(help="Length [T] of the Lyapunov run; by default it runs until its 95% interval is within +-15% (at most 8 T)."),
     ] = None,
     lyapunov_spectrum: Annotated[
         int, typer.Option(help="Also the leading K Lyapunov exponents (QR of K tangent vectors), 0: none.")
