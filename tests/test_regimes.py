@@ -69,10 +69,28 @@ def test_chaos_at_n200_with_a_given_lyapunov_length(tmp_path):
     assert s["lyapunov"]["t_run"] == pytest.approx(0.3) and s["lyapunov"]["ci"][0] > 0
 
 
-def test_no_lyapunov_leaves_an_aperiodic_run_undetermined_naming_the_flag(tmp_path):
-    s = run_and_summarise(tmp_path, "chaos", summary_args=("--no-lyapunov",))
+@pytest.fixture(scope="module")
+def chaos_run(tmp_path_factory) -> str:
+    """The chaos preset with every default, run once for the tests below."""
+    out = tmp_path_factory.mktemp("chaos") / "chaos.nc"
+    shapeflow("run", "--preset", "chaos", "--out", str(out), "--quiet")
+    return str(out)
+
+
+def test_no_lyapunov_leaves_an_aperiodic_run_undetermined_naming_the_flag(chaos_run):
+    s = json.loads(shapeflow("summary", chaos_run, "--json", "--no-lyapunov").stdout)
     assert s["classification"] == "undetermined" and s["lyapunov"] is None
     assert "--no-lyapunov" in s["classification_reason"]
+
+
+def test_the_lyapunov_run_reports_progress_on_stderr_keeping_stdout_json(chaos_run):
+    done = shapeflow("summary", chaos_run, "--json", "--lyapunov-t", "0.3")
+    s = json.loads(done.stdout)  # nothing but the JSON object on stdout
+    assert s["lyapunov"]["t_run"] == pytest.approx(0.3)
+    progress = [line for line in done.stderr.splitlines() if line.startswith("Lyapunov exponent: 0.25 T of 0.30 T")]
+    assert len(progress) == 1, done.stderr
+    quiet = shapeflow("summary", chaos_run, "--json", "--no-lyapunov", "--quiet")
+    assert quiet.stderr == ""
 
 
 def test_output_schedule_does_not_change_the_answers(tmp_path):

@@ -34,6 +34,7 @@ variational equation, so that a steady shape has a negative exponent and a perio
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Callable
@@ -52,6 +53,9 @@ from shapeflow.model.params import ParameterError
 from shapeflow.model.symmetry import symmetry_generator
 from shapeflow.numerics.stepping import SolverSettings
 from shapeflow.solve.integrate import integrate, tangent_flow
+
+#: Progress of long computations (the Lyapunov run): INFO lines, shown by the CLI on stderr.
+LOG = logging.getLogger(__name__)
 
 CLASSES = ("straight", "fixed_point", "limit_cycle", "quasi_periodic", "chaos", "undetermined")
 RULES = ("invariant", "paper")
@@ -520,16 +524,25 @@ def tangent_lyapunov(
     def estimate(rates: np.ndarray) -> Lyapunov:
         return block_estimate(rates, tau, 0.0, round(discard * rates.size), n_blocks, "tangent-linear")
 
-    def precise(rates: np.ndarray) -> bool:
-        if rates.size * tau < LYAPUNOV_T_MIN * (1 - 1e-9):
-            return False
-        half = estimate(rates).relative_halfwidth
-        return half is not None and half <= target
-
     adaptive = t_run is None
+    t_end = LYAPUNOV_T_MAX if adaptive else t_run
+    of = f"of at most {t_end:.2f} T" if adaptive else f"of {t_end:.2f} T"
+
+    def check(rates: np.ndarray) -> bool:
+        """Log the progress; in the adaptive run, stop once the interval is within ``target``."""
+        t = rates.size * tau
+        if t < LYAPUNOV_T_MIN * (1 - 1e-9):
+            LOG.info("Lyapunov exponent: %.2f T %s", t, of)
+            return False
+        now = estimate(rates)
+        half = now.relative_halfwidth
+        spread = "undetermined" if half is None else f"+-{100 * half:.0f}%"
+        LOG.info("Lyapunov exponent: %.2f T %s: %.4g /T, 95%% interval %s (target +-%.0f%%)", t, of, now.exponent,
+                 spread, 100 * target)  # fmt: skip
+        return adaptive and half is not None and half <= target
+
     rates = tangent_rates(
-        ds, LYAPUNOV_T_MAX if adaptive else t_run, tau, 1, settings, seed, quotient_symmetry, tangent_error,
-        stop=precise if adaptive else None, check_every=0.25,
+        ds, t_end, tau, 1, settings, seed, quotient_symmetry, tangent_error, stop=check, check_every=0.25
     )[:, 0]  # fmt: skip
     return estimate(rates)
 

@@ -318,10 +318,15 @@ def summary(
     floquet: Annotated[
         int, typer.Option(help="Also the leading K Floquet multipliers of a limit cycle, 0: none.")
     ] = 0,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No progress lines on stderr.")] = False,
 ) -> None:
-    """Print the observables of a run (speed, rotation, curvature, solver cost, attractor)."""
+    """Print the observables of a run (speed, rotation, curvature, solver cost, attractor); the
+    progress of a long computation (the Lyapunov run) goes to stderr, one line every 0.25 T."""
     from shapeflow.analysis.summary import UNITS, extended_summary
     from shapeflow.io.runfile import load
+
+    if not quiet:
+        _progress_lines_on_stderr()
 
     if lyapunov_t is not None and not (math.isfinite(lyapunov_t) and lyapunov_t > 0):
         raise ParameterError(f"--lyapunov-t={lyapunov_t} must be finite and > 0")
@@ -340,6 +345,18 @@ def summary(
     for key in ("lyapunov", "lyapunov_spectrum", "floquet"):
         if isinstance(result.get(key), dict):
             typer.echo(f"{key:>22}  {_describe(key, result[key])}")
+
+
+def _progress_lines_on_stderr() -> None:
+    """Show the package's INFO log lines (progress of long analyses) on stderr, once."""
+    import logging
+
+    log = logging.getLogger("shapeflow")
+    if not log.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("%(message)s"))
+        log.addHandler(handler)
+    log.setLevel(logging.INFO)
 
 
 def _describe(key: str, d: dict) -> str:
