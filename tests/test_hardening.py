@@ -381,26 +381,27 @@ def test_missing_files_have_one_form(tmp_path):
 # -- the memory guard ---------------------------------------------------------------------------
 
 PEAK_SCRIPT = """
-import resource, sys
+import sys, tracemalloc
 import shapeflow as sf
 from shapeflow.cli.main import main
 from shapeflow.io.runfile import trajectory_bytes
 sf.simulate(sf.Params(alpha=50.0), 1e-6, n_out=2, grid=sf.Grid(20))  # compile and warm up
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 n, n_out, out = sys.argv[1:]
 sys.argv = ["shapeflow", "run", "--alpha", "50", "--n", n, "--n-out", n_out, "--t-end", "1e-5", "--quiet", "--out", out]
+tracemalloc.start()  # numpy's arrays are traced; the compiler's transient memory (a cold numba cache) is not
 try:
     main()
 except SystemExit as exit:
     assert not exit.code, exit.code
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 - base
+peak = tracemalloc.get_traced_memory()[1]
 print(peak, trajectory_bytes(int(n_out) + 1, sf.Grid(int(n))))
 """
 
 
 @pytest.mark.slow
 def test_memory_estimate_matches_the_measured_peak(tmp_path):
-    """The guard's estimate against the peak resident memory of ``shapeflow run`` (~400 MB, 20 s)."""
+    """The guard's estimate against the peak memory of ``shapeflow run`` (~400 MB, 20 s), traced from the start of
+    the command (not ru_maxrss: its high-water mark may be the compiler's, when numba's cache is cold)."""
     done = subprocess.run(
         [sys.executable, "-c", PEAK_SCRIPT, "2000", "1000", str(tmp_path / "r.nc")], capture_output=True, text=True
     )
