@@ -1,0 +1,236 @@
+"""A stiff stochastic stepper for the Stratonovich shape-space equations (docs/theory.md,
+"Thermal fluctuations").
+
+The model's rates are linear in the midpoint velocities, dy/dt = A(y) V. With V(y) the
+gradient-flow velocities (:func:`shapeflow.model.noise.gradient_velocities`), xi the thermal
+midpoint velocities of a step and s a Boltzmann sample of the state (independent Gaussians of
+standard deviation sqrt(kB T / (k dn)), :func:`shapeflow.model.noise.equilibrium_std`), a step is
+
+    y1 = y0 + dt A(y_mid) [V(y_theta - c s) + xi],
+    y_theta = y0 + theta (y1 - y0),   y_mid = (y0 + y1) / 2,
+
+with the kinematics, and so the noise, always at the midpoint of the step (Stratonovich); the
+stiff drift velocities cancel most of xi, which they can only do through the same A. Three members:
+
+- ``SHIFTED_EULER`` (theta = 1, c = 1), the default: implicit in the drift and L-stable, with
+  the stresses taken at y1 - s. For a linear gradient system dy = -M H y dt + sqrt(2 kB T M) dW
+  its stationary covariance is exactly kB T H^-1 at any step (the shift adds the noise
+  kB T dt^2 M H M that backward Euler lacks), and a stiff mode is redrawn from its Boltzmann
+  distribution in one step. The model's nonlinearities are cross products, so the shift has
+  no mean effect (E[s_a s_b] = 0 for a != b).
+- ``MIDPOINT`` (theta = 1/2, c = 0): exact stationary variance for linear modes too, but its
+  amplification factor tends to -1 for stiff modes: they keep their initial amplitude for
+  ~lambda dt / 4 steps, i.e. never mix at the steps bending needs.
+- ``EULER`` (theta = 1, c = 0), plain drift-implicit Euler: the variance of a mode of rate
+  lambda comes out too small by the factor 1 / (1 + lambda dt / 2).
+
+Newton's method solves the step on the block-tridiagonal matrix I - dJ/dy1, its exact
+Jacobian computed by complex steps (18 evaluations, one per colour and component). The kernels
+know the model only through ``gradient_velocities`` and ``rhs_from_velocities``; the noise
+arrives as standard normals, drawn (and checkpointed) by the caller.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from shapeflow.model.dynamics import rhs_from_velocities
+from shapeflow.model.noise import elastic_energies, gradient_velocities
+from shapeflow.numerics.linalg import bt_factor, bt_solve
+
+#: The schemes, as (theta, c) of the module text.
+SCHEMES: dict[str, tuple[float, float]] = {"shifted-euler": (1.0, 1.0), "midpoint": (0.5, 0.0), "euler": (1.0, 0.0)}
+#: Newton: converged when the largest correction, in units of the state's thermal scale, is below this.
+NEWTON_TOL = 1e-9
+#: Newton iterations allowed per step.
+NEWTON_MAX = 40
+#: Newton iterations whose Jacobian leaves out the velocities' direct terms (see :func:`step`).
+N_WITHOUT_ROTATION = 2
+#: Halvings of a Newton correction allowed while the residual does not decrease.
+LINE_SEARCH = 8
+#: Components of a node's six unknowns that are stiff at every resolution (w1, w2, w3, Pi1).
+N_STIFF = 4
+
+
+@njit(cache=True, error_model="numpy")
+def increment(y1, y0, s, xi, coef, dm, dn, dt, theta, c, V, yw, out):
+    """The step's right-hand side dt A(y_mid) [V(y_theta - c s) + xi] into out. V (N, 6) and
+    yw (6 (N-1),): workspace of y1's dtype (real, or complex for complex steps)."""
+    m = y1.shape[0]
+    for q in range(m):
+        yw[q] = y0[q] + theta * (y1[q] - y0[q]) - c * s[q]
+    gradient_velocities(yw, coef, dm, dn, V)
+    for k in range(xi.shape[0]):
+        for a in range(6):
+            V[k, a] += xi[k, a]
+    for q in range(m):
+        yw[q] = 0.5 * (y0[q] + y1[q])
+    rhs_from_velocities(yw, dn, V, out)
+    for q in range(m):
+        out[q] *= dt
+
+
+@njit(cache=True, error_model="numpy")
+def jacobian_complex_step(y1, y0, s, xi, coef, dm, dn, dt, theta, c, cw, lower, diag, upper):
+    """Exact block-tridiagonal Jacobian of :func:`increment` with respect to y1, by complex
+    steps: 18 evaluations, one per colour (node index mod 3) and component, into lower, diag,
+    upper (N-1, 6, 6). cw: complex workspace (Vc, y1c, ywc, outc)."""
+    Vc, y1c, ywc, outc = cw
+    nb = diag.shape[0]
+    h = 1e-100
+    for colour in range(3):
+        for a in range(6):
+            for q in range(y1.shape[0]):
+                y1c[q] = y1[q]
+            for i in range(colour, nb, 3):
+                y1c[6 * i + a] += 1j * h
+            increment(y1c, y0, s, xi, coef, dm, dn, dt, theta, c, Vc, ywc, outc)
+            for i in range(nb):
+                for r in range(6):
+                    d = outc[6 * i + r].imag / h
+                    if i % 3 == colour:
+                        diag[i, r, a] = d
+                    elif (i - 1) % 3 == colour:
+                        lower[i, r, a] = d
+                    else:
+                        upper[i, r, a] = d
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _add_hat(a0, a1, a2, out, r, c, s):
+    """out[r:r+3, c:c+3] += s * hat(a)."""
+    out[r + 0, c + 1] -= s * a2
+    out[r + 0, c + 2] += s * a1
+    out[r + 1, c + 0] += s * a2
+    out[r + 1, c + 2] -= s * a0
+    out[r + 2, c + 0] -= s * a1
+    out[r + 2, c + 1] += s * a0
+
+
+@njit(cache=True, error_model="numpy")
+def remove_direct_terms(V, diag, weight):
+    """Take out of diag (N-1, 6, 6) weight times the direct terms of the velocities V (N, 6) in
+    d(A(y) V)/dy, -hat(v_bar) in (w, Pi) and -hat(Omega_bar) in (w, w) and (Pi, Pi) (from
+    Pi x v, h x Omega, Pi x Omega): the rotation of the state by the velocities of an iterate."""
+    for i in range(diag.shape[0]):
+        v0, v1, v2 = 0.5 * (V[i, 0] + V[i + 1, 0]), 0.5 * (V[i, 1] + V[i + 1, 1]), 0.5 * (V[i, 2] + V[i + 1, 2])
+        o0, o1, o2 = 0.5 * (V[i, 3] + V[i + 1, 3]), 0.5 * (V[i, 4] + V[i + 1, 4]), 0.5 * (V[i, 5] + V[i + 1, 5])
+        _add_hat(v0, v1, v2, diag[i], 0, 3, weight)
+        _add_hat(o0, o1, o2, diag[i], 0, 0, weight)
+        _add_hat(o0, o1, o2, diag[i], 3, 3, weight)
+
+
+@njit(cache=True, error_model="numpy")
+def _first_jacobian_without_rotation(y1, y0, s, xi, coef, dm, dn, dt, theta, c, V, yw, diag):
+    """Remove the direct terms of the drift velocities and of the noise
+    (weight dt / 2) at the first iterates: all of them enter through A(y_mid)."""
+    for q in range(y1.shape[0]):
+        yw[q] = y0[q] + theta * (y1[q] - y0[q]) - c * s[q]
+    gradient_velocities(yw, coef, dm, dn, V)
+    V += xi
+    remove_direct_terms(V, diag, 0.5 * dt)
+
+
+@njit(cache=True, error_model="numpy")
+def step(y0, y1, s, xi, coef, dm, dn, dt, theta, c, scale, ws):
+    """One step from y0 into y1 (6 (N-1),): shift s (6 (N-1),), thermal midpoint velocities
+    xi (N, 6), scheme (theta, c) of the module text.
+
+    scale (6 (N-1),): the state's thermal size (Newton's norm). ws: :func:`workspace`.
+    Returns the number of Newton iterations, or -1 if Newton failed.
+
+    Newton starts with the stiff fields (strain w, twist Pi1) where a stiff mode's step takes
+    them, y1 = c s + (1 - 1 / theta) y0 (so the first iterate's stresses are thermal, not the
+    unrelaxed ones of y0), and its first iterations leave out the direct terms of the velocities,
+    whose size at an unrelaxed iterate (stiff rates ~1e8 / T) says nothing about the step.
+    Without these two the iteration diverges from thermal states (docs/theory.md).
+    """
+    V, yw, res, cw, lower, diag, upper, Dinv, Lc, Uc, work, piv, y2, res2 = ws
+    m = y0.shape[0]
+    nb = diag.shape[0]
+    for q in range(m):
+        y1[q] = y0[q] if q % 6 >= N_STIFF else c * s[q] + (1.0 - 1.0 / theta) * y0[q]
+    norm = _residual(y1, y0, s, xi, coef, dm, dn, dt, theta, c, scale, V, yw, res)
+    for it in range(NEWTON_MAX):
+        jacobian_complex_step(y1, y0, s, xi, coef, dm, dn, dt, theta, c, cw, lower, diag, upper)
+        if it < N_WITHOUT_ROTATION:
+            _first_jacobian_without_rotation(y1, y0, s, xi, coef, dm, dn, dt, theta, c, V, yw, diag)
+        for i in range(nb):
+            for a in range(6):
+                for b in range(6):
+                    lower[i, a, b] = -lower[i, a, b]
+                    diag[i, a, b] = -diag[i, a, b]
+                    upper[i, a, b] = -upper[i, a, b]
+                diag[i, a, a] += 1.0
+        if not bt_factor(lower, diag, upper, Dinv, Lc, Uc, work, piv):
+            return -1
+        bt_solve(Dinv, Lc, Uc, res)
+        err = 0.0
+        for q in range(m):
+            e = abs(res[q]) / scale[q]
+            if not e < np.inf:
+                return -1
+            err = max(err, e)
+        lam = 1.0
+        for _ in range(LINE_SEARCH):  # backtracking on the scaled residual
+            for q in range(m):
+                y2[q] = y1[q] + lam * res[q]
+            trial = _residual(y2, y0, s, xi, coef, dm, dn, dt, theta, c, scale, V, yw, res2)
+            if trial < norm or err * lam < NEWTON_TOL:
+                break
+            lam *= 0.5
+        for q in range(m):
+            y1[q] = y2[q]
+        if err * lam < NEWTON_TOL:
+            return it + 1
+        norm = _residual(y1, y0, s, xi, coef, dm, dn, dt, theta, c, scale, V, yw, res)
+    return -1
+
+
+@njit(cache=True, error_model="numpy")
+def _residual(y1, y0, s, xi, coef, dm, dn, dt, theta, c, scale, V, yw, out):
+    """Newton's right-hand side -(y1 - y0 - increment) into out; returns its largest entry in
+    units of scale."""
+    increment(y1, y0, s, xi, coef, dm, dn, dt, theta, c, V, yw, out)
+    big = 0.0
+    for q in range(y1.shape[0]):
+        out[q] = -(y1[q] - y0[q] - out[q])
+        big = max(big, abs(out[q]) / scale[q])
+    return big if big < np.inf else np.inf
+
+
+def workspace(n: int) -> tuple:
+    """Scratch arrays of :func:`step` for N intervals."""
+    m = 6 * (n - 1)
+    complex_ws = (np.empty((n, 6), dtype=complex), *(np.empty(m, dtype=complex) for _ in range(3)))
+    blocks = [np.zeros((n - 1, 6, 6)) for _ in range(6)]
+    return (np.empty((n, 6)), np.empty(m), np.empty(m), complex_ws, *blocks,
+            np.empty((6, 6)), np.empty(6, dtype=np.int64), np.empty(m), np.empty(m))  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def run_steps(y, Z, S, std, scale, coef, dm, dn, dt, theta, c, ws, energies):
+    """Advance y in place by Z.shape[0] steps. Z (steps, N, 6) and S (steps, 6 (N-1)) standard
+    normals: xi = std Z (std (N, 6), :func:`shapeflow.model.noise.velocity_noise_std`) and
+    s = scale S (scale: :func:`shapeflow.model.noise.equilibrium_std`). energies (steps, 4):
+    the elastic energy per field after each step (:func:`shapeflow.model.noise.elastic_energies`).
+    Returns the total number of Newton iterations, or -(1 + k) if step k failed (y is then
+    the state before it)."""
+    y1 = np.empty_like(y)
+    s = np.empty_like(y)
+    xi = np.empty_like(std)
+    total = 0
+    for k in range(Z.shape[0]):
+        for j in range(std.shape[0]):
+            for a in range(6):
+                xi[j, a] = std[j, a] * Z[k, j, a]
+        for q in range(y.shape[0]):
+            s[q] = scale[q] * S[k, q]
+        it = step(y, y1, s, xi, coef, dm, dn, dt, theta, c, scale, ws)
+        if it < 0:
+            return -(1 + k)
+        total += it
+        y[:] = y1
+        elastic_energies(y, coef, dn, energies[k])
+    return total
