@@ -1,0 +1,156 @@
+"""Brownian (thermal) runs of the shape-space model: the driver of the stochastic stepper
+(docs/theory.md, "Thermal fluctuations").
+
+``brownian(params, t_end, dt, temperature, seed)`` integrates with fixed steps dt from the
+straight rod (or ``y0``), draws the noise from numpy's PCG64 generator seeded with ``seed`` (the
+same seed gives the same run to the bit; the generator's state is returned, so a run can be
+continued exactly, see ``resume``), and returns the states at ``n_out`` equally spaced output times and the
+elastic energy per field after every step. A step whose Newton iteration fails is retried as
+two half steps, the noise split by a Brownian bridge (recursively, at most ``MAX_HALVINGS``
+times).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from shapeflow.model.grid import Grid
+from shapeflow.model.noise import FIELDS, equilibrium_std, velocity_noise_std
+from shapeflow.model.params import ParameterError, Params
+from shapeflow.numerics.stochastic import SCHEMES, run_steps, workspace
+
+#: Steps drawn and integrated per compiled call.
+CHUNK = 500
+#: Halvings of a failed step allowed before the run is given up.
+MAX_HALVINGS = 6
+
+
+class BrownianFailure(RuntimeError):
+    """A step failed even after MAX_HALVINGS halvings."""
+
+
+@dataclass
+class BrownianRun:
+    """A Brownian run. t (n_out+1,) [T]; states (n_out+1, 6 (N-1)) at t; energies (steps, 4)
+    [kR_perp / L] per field (:data:`shapeflow.model.noise.FIELDS`) after each step; newton:
+    Newton iterations over the run; halved: steps retried in halves; rng_state: the
+    generator's state at the end (numpy ``bit_generator.state``); continue with
+    ``brownian(..., resume=(states[-1], rng_state, len(energies)))`` and a later t_end."""
+
+    t: np.ndarray
+    states: np.ndarray
+    energies: np.ndarray
+    dt: float
+    temperature: float
+    scheme: str
+    newton: int
+    halved: int
+    rng_state: dict
+
+    def mean_energy(self, burn_in: float = 0.2, blocks: int = 20) -> dict[str, tuple[float, float]]:
+        """Time-averaged elastic energy per field after dropping the first ``burn_in`` of the
+        steps, with the standard error from ``blocks`` block means: {field: (mean, error)}."""
+        e = self.energies[int(burn_in * len(self.energies)) :]
+        e = e[: len(e) // blocks * blocks].reshape(blocks, -1, 4).mean(axis=1)
+        return {f: (float(e[:, i].mean()), float(e[:, i].std(ddof=1) / np.sqrt(blocks))) for i, f in enumerate(FIELDS)}
+
+
+def check_thermal(temperature: float, seed: int, dt: float, scheme: str) -> None:
+    """Refuse a negative or non-finite temperature, a negative seed, a bad step or scheme."""
+    if not (np.isfinite(temperature) and temperature >= 0.0):
+        raise ParameterError(f"temperature={temperature} must be finite and >= 0 (kB T in units of kR_perp / L)")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ParameterError(f"seed={seed!r} must be an integer >= 0")
+    if not (np.isfinite(dt) and dt > 0.0):
+        raise ParameterError(f"dt={dt} must be finite and > 0")
+    if scheme not in SCHEMES:
+        raise ParameterError(f"scheme={scheme!r}; allowed: {', '.join(SCHEMES)}")
+
+
+def brownian(
+    params: Params,
+    t_end: float,
+    dt: float,
+    temperature: float,
+    seed: int = 0,
+    grid: Grid | None = None,
+    n_out: int = 100,
+    y0: np.ndarray | None = None,
+    scheme: str = "shifted-euler",
+    resume: tuple[np.ndarray, dict, int] | None = None,
+) -> BrownianRun:
+    """Integrate the thermal shape-space equations from t = 0 to t_end with steps dt [T].
+
+    temperature: kB T [kR_perp / L] (> 0); seed: the generator's seed; y0: interior state
+    (default: the straight rod); scheme: one of :data:`shapeflow.numerics.stochastic.SCHEMES`.
+    resume = (state, rng_state, steps done) of an earlier run with the same arguments continues
+    it exactly: the noise of step k is row k of one PCG64 stream (6 N velocity normals, then
+    6 (N-1) shift normals), and a halved step's bridge comes from a generator seeded with
+    (seed, k), so the run does not depend on how it is cut.
+    """
+    check_thermal(temperature, seed, dt, scheme)
+    if temperature == 0.0:
+        raise ParameterError("temperature=0 is the deterministic model: use shapeflow.simulate")
+    grid = Grid() if grid is None else grid
+    n_steps = max(1, int(round(t_end / dt)))
+    stride = max(1, n_steps // n_out)
+    rng = np.random.Generator(np.random.PCG64(seed))
+    y = np.zeros(grid.n_unknowns) if y0 is None else np.array(y0, dtype=float)
+    k = 0
+    if resume is not None:
+        y, rng.bit_generator.state, k = np.array(resume[0], dtype=float), resume[1], int(resume[2])
+    coef = params.coefficients(grid.n + 1)
+    scale = equilibrium_std(coef, grid.dn, temperature)
+    std = velocity_noise_std(coef, grid.dm, temperature, dt)
+    theta, c = SCHEMES[scheme]
+    ws = workspace(grid.n)
+    nz = 6 * grid.n
+    energies = np.full((n_steps, 4), np.nan)
+    states, times = [y.copy()], [k * dt]
+    newton = halved = 0
+    while k < n_steps:
+        m = min(CHUNK, n_steps - k, stride - k % stride)
+        W = rng.standard_normal((m, nz + grid.n_unknowns))
+        Z = np.ascontiguousarray(W[:, :nz]).reshape(m, grid.n, 6)
+        S = np.ascontiguousarray(W[:, nz:])
+        done = 0
+        while done < m:
+            r = run_steps(y, Z[done:], S[done:], std, scale, coef, grid.dm, grid.dn, dt, theta, c, ws,
+                          energies[k + done : k + m])  # fmt: skip
+            if r >= 0:
+                newton += r
+                done = m
+                break
+            done += -r - 1
+            bridge = np.random.Generator(np.random.PCG64([seed, k + done]))
+            newton += _halved_step(y, Z[done], 0, dt, temperature, coef, grid, scale, theta, c, ws, bridge,
+                                   energies[k + done])  # fmt: skip
+            halved += 1
+            done += 1
+        k += m
+        if k % stride == 0 or k == n_steps:
+            states.append(y.copy())
+            times.append(k * dt)
+    return BrownianRun(np.array(times), np.array(states), energies, dt, temperature, scheme, newton, halved,
+                       rng.bit_generator.state)  # fmt: skip
+
+
+def _halved_step(y, Z, depth, dt, temperature, coef, grid, scale, theta, c, ws, rng, energy_row) -> int:
+    """Advance y over dt as two steps dt / 2, the velocity noise xi = std(dt) Z split by a
+    Brownian bridge (xi +- std(dt) eta for the two halves), fresh shifts for each; recursively."""
+    if depth >= MAX_HALVINGS:
+        raise BrownianFailure(f"a step failed after {MAX_HALVINGS} halvings (dt={dt * 2.0 ** -depth:g})")
+    eta = rng.standard_normal(Z.shape)
+    h = 0.5 * dt
+    std = velocity_noise_std(coef, grid.dm, temperature, h)
+    total = 0
+    for half in (Z + eta, Z - eta):
+        # xi_half = std(dt) (Z +- eta) = std(h) (Z +- eta) / sqrt(2)
+        Zh = (half / np.sqrt(2.0))[None]
+        S = rng.standard_normal((1, grid.n_unknowns))
+        r = run_steps(y, Zh, S, std, scale, coef, grid.dm, grid.dn, h, theta, c, ws, energy_row[None])
+        total += r if r >= 0 else _halved_step(y, Zh[0], depth + 1, h, temperature, coef, grid, scale, theta, c, ws,
+                                                rng, energy_row)  # fmt: skip
+    return total

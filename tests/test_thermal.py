@@ -1,0 +1,207 @@
+"""Thermal fluctuations (issue 17): the calculus, the stiff stochastic stepper and the
+equilibrium it must reach (docs/theory.md, "Thermal fluctuations")."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from shapeflow.model.dynamics import blocks_to_dense, midpoint_velocities, rhs_from_velocities
+from shapeflow.model.grid import Grid
+from shapeflow.model.noise import (
+    FIELDS,
+    equilibrium_std,
+    gradient_velocities,
+    midpoint_drags,
+    velocity_noise_std,
+)
+from shapeflow.model.params import ParameterError, Params
+from shapeflow.numerics.se3 import so3_exp
+from shapeflow.numerics.stochastic import SCHEMES, jacobian_complex_step
+from shapeflow.solve.brownian import brownian
+
+#: Degrees of freedom per interior node of each field (FIELDS order).
+DOF = {"bending": 2, "twist": 1, "stretch": 1, "shear": 2}
+
+
+def _kinematic_matrix(y: np.ndarray, grid: Grid) -> np.ndarray:
+    """A(y) (6 (N-1), 6 N): dy/dt = A(y) V for midpoint velocities V."""
+    A = np.zeros((grid.n_unknowns, 6 * grid.n))
+    V = np.zeros((grid.n, 6))
+    out = np.empty(grid.n_unknowns)
+    for q in range(6 * grid.n):
+        V[:] = 0.0
+        V.flat[q] = 1.0
+        rhs_from_velocities(y, grid.dn, V, out)
+        A[:, q] = out
+    return A
+
+
+def _thermal_state(params: Params, grid: Grid, temperature: float, seed: int = 2) -> np.ndarray:
+    coef = params.coefficients(grid.n + 1)
+    return np.random.default_rng(seed).standard_normal(grid.n_unknowns) * equilibrium_std(coef, grid.dn, temperature)
+
+
+def _stiffness(coef: np.ndarray, grid: Grid) -> np.ndarray:
+    """Hessian of the elastic energy, diag(dn k) (6 (N-1),)."""
+    return (coef[[0, 1, 1, 2, 3, 3], 1:-1].T * grid.dn[:, None]).reshape(-1)
+
+
+def test_gradient_velocities_are_the_exact_gradient_flow():
+    """V = -(g dm)^-1 A(y)^T grad U at a thermal state (clustered grid); on a uniform grid the
+    deterministic velocities in the linear limit (there the two discretisations differ only in
+    the nonlinear terms; on a clustered one also by O(du^2) in the linear h x F)."""
+    params, grid = Params(alpha=0.0), Grid(12, spacing="clustered")
+    coef = params.coefficients(grid.n + 1)
+    y = _thermal_state(params, grid, 0.5)
+    A = _kinematic_matrix(y, grid)
+    expected = -(A.T @ (_stiffness(coef, grid) * y)).reshape(grid.n, 6) / (midpoint_drags(coef) * grid.dm[:, None])
+    V = np.empty((grid.n, 6))
+    gradient_velocities(y, coef, grid.dm, grid.dn, V)
+    assert np.max(np.abs(V - expected)) < 1e-12 * np.max(np.abs(expected))
+    grid = Grid(12)
+    y = _thermal_state(params, grid, 0.5)
+    V_det = np.empty((grid.n, 6))
+    gradient_velocities(y, coef, grid.dm, grid.dn, V)
+    midpoint_velocities(y, coef, grid.dm, V_det)
+    assert np.max(np.abs(V - V_det)) > 1e-3 * np.max(np.abs(V))  # nonlinear terms differ at a thermal state
+    small = 1e-7 * y
+    gradient_velocities(small, coef, grid.dm, grid.dn, V)
+    midpoint_velocities(small, coef, grid.dm, V_det)
+    assert np.max(np.abs(V - V_det)) < 1e-6 * np.max(np.abs(V_det))
+
+
+def test_noise_fields_are_divergence_free():
+    """sum_i d(A(y) e_k)_i / dy_i = 0 for every noise direction e_k: Stratonovich needs no drift
+    correction for the Boltzmann density (docs/theory.md); A(y) e_k is affine in y."""
+    grid = Grid(10)
+    y = _thermal_state(Params(), grid, 1.0)
+    A0 = _kinematic_matrix(y, grid)
+    div = np.zeros(6 * grid.n)
+    for i in range(grid.n_unknowns):
+        e = np.zeros(grid.n_unknowns)
+        e[i] = 1.0
+        div += _kinematic_matrix(y + e, grid)[i] - A0[i]
+    assert np.max(np.abs(div)) < 1e-12
+    assert np.max(np.abs(A0)) > 1.0  # the test sees the multiplicative part
+
+
+def test_noise_variance_is_fluctuation_dissipation_on_the_midpoints():
+    params, grid = Params(gT=2.0, gR=3e-4), Grid(10, spacing="clustered")
+    coef = params.coefficients(grid.n + 1)
+    std = velocity_noise_std(coef, grid.dm, 0.3, 1e-4)
+    assert np.allclose(std[:, 0] ** 2 * 2.0 * grid.dm * 1e-4, 2 * 0.3)
+    assert np.allclose(std[:, 4] ** 2 * 3e-4 * grid.dm * 1e-4, 2 * 0.3)
+
+
+@pytest.mark.parametrize("dt", [1e-5, 1e-3])
+def test_linear_stationary_covariance_of_each_scheme(dt):
+    """Discrete Lyapunov equation of the linearised step about the straight rod: the shifted
+    Euler and midpoint schemes give kB T H^-1 exactly, drift-implicit Euler damps the stiff modes."""
+    params, grid, T = Params(), Grid(12), 1.0
+    coef = params.coefficients(grid.n + 1)
+    m = grid.n_unknowns
+    A = _kinematic_matrix(np.zeros(m), grid)
+    B = dt * A * velocity_noise_std(coef, grid.dm, T, dt).reshape(-1)[None, :]
+    H = _stiffness(coef, grid)
+    target = T / H
+    cw = (np.empty((grid.n, 6), dtype=complex), *(np.empty(m, dtype=complex) for _ in range(3)))
+    ratio = {}
+    for name, (theta, c) in SCHEMES.items():
+        blocks = [np.zeros((grid.n - 1, 6, 6)) for _ in range(3)]
+        zero = np.zeros(m)
+        jacobian_complex_step(zero, zero, zero, np.zeros((grid.n, 6)), coef, grid.dm, grid.dn, dt, theta, c, cw, *blocks)
+        K = blocks_to_dense(*blocks)  # d(increment)/dy1 = dt J (theta + 1/2 for the kinematics part)
+        J = K / (dt * theta)  # the model's Jacobian (the noise-free kinematics part is linear in V only)
+        Mi = np.linalg.inv(np.eye(m) - theta * dt * J)
+        R = Mi @ (np.eye(m) + (1 - theta) * dt * J)
+        Q = Mi @ (B @ B.T + (c * dt) ** 2 * J @ np.diag(target) @ J.T) @ Mi.T
+        C = scipy.linalg.solve_discrete_lyapunov(R, Q)
+        ratio[name] = np.diag(C) / target
+    assert np.max(np.abs(ratio["shifted-euler"] - 1)) < 1e-6
+    assert np.max(np.abs(ratio["midpoint"] - 1)) < 1e-6
+    assert np.min(ratio["euler"]) < 1e-2  # stiff modes: 1 / (1 + lambda dt / 2)
+
+
+def _equipartition(run, n_nodes: int) -> dict[str, tuple[float, float]]:
+    """Mean energy / equipartition value and its block-mean standard error, per field."""
+    return {f: (m / (DOF[f] * n_nodes * run.temperature / 2), e / (DOF[f] * n_nodes * run.temperature / 2))
+            for f, (m, e) in run.mean_energy().items()}  # fmt: skip
+
+
+@pytest.mark.parametrize(("dt", "t_end"), [(1e-5, 0.03), (1e-4, 0.2), (1e-3, 1.0)])
+def test_equipartition_per_field_over_a_decade_of_steps(dt, t_end):
+    """Mean elastic energy of bending, twist, stretch and shear = (dof) kB T / 2 within 3%
+    (block-mean error well below that), at steps 1e3-1e8 times the stiff relaxation times."""
+    grid = Grid(40)
+    run = brownian(Params(), t_end, dt, temperature=0.2, seed=11, grid=grid)
+    ratios = _equipartition(run, grid.n - 1)
+    for field in FIELDS:
+        mean, err = ratios[field]
+        assert abs(mean - 1.0) < 0.03, (field, mean, err)
+        assert 3 * err < 0.03, (field, err)
+
+
+def test_euler_and_midpoint_get_the_stiff_variances_wrong():
+    """At dt = 1e-4 from the straight rod: drift-implicit Euler damps stretch, shear and twist
+    to a few percent of equipartition; the midpoint rule's stiff modes never leave the start."""
+    grid = Grid(40)
+    for scheme in ("euler", "midpoint"):
+        ratios = _equipartition(brownian(Params(), 0.05, 1e-4, 0.2, seed=5, grid=grid, scheme=scheme), grid.n - 1)
+        assert ratios["twist"][0] < 0.05, scheme
+        if scheme == "euler":
+            assert max(ratios["stretch"][0], ratios["shear"][0]) < 0.1
+
+
+def test_same_seed_same_run_and_resume_is_exact():
+    grid = Grid(16)
+    a = brownian(Params(), 0.01, 1e-4, 0.5, seed=7, grid=grid, n_out=4)
+    b = brownian(Params(), 0.01, 1e-4, 0.5, seed=7, grid=grid, n_out=4)
+    assert np.array_equal(a.states, b.states) and np.array_equal(a.energies, b.energies)
+    c = brownian(Params(), 0.01, 1e-4, 0.5, seed=8, grid=grid, n_out=4)
+    assert not np.array_equal(a.states[-1], c.states[-1])
+    half = brownian(Params(), 0.005, 1e-4, 0.5, seed=7, grid=grid, n_out=2)
+    rest = brownian(Params(), 0.01, 1e-4, 0.5, seed=7, grid=grid, n_out=4,
+                    resume=(half.states[-1], half.rng_state, len(half.energies)))  # fmt: skip
+    assert np.array_equal(rest.states[-1], a.states[-1])
+
+
+@pytest.mark.parametrize(("arg", "value"), [("temperature", -0.1), ("seed", -1), ("dt", 0.0), ("scheme", "rk4")])
+def test_bad_thermal_arguments_are_refused_by_name(arg, value):
+    kwargs = {"temperature": 0.1, "seed": 0, "dt": 1e-4, "scheme": "shifted-euler", arg: value}
+    with pytest.raises(ParameterError, match=arg):
+        brownian(Params(), 0.001, kwargs["dt"], kwargs["temperature"], seed=kwargs["seed"], grid=Grid(10),
+                 scheme=kwargs["scheme"])  # fmt: skip
+
+
+def tangent_correlation(states: np.ndarray, grid: Grid, max_lag: int) -> np.ndarray:
+    """<e1(u_i) . e1(u_i + s)> over states and start nodes, s = lag du (uniform grid), lags
+    0..max_lag; frames by the Lie-Euler product e_(j+1) = e_j exp(hat(Pi_j) du) over the nodes."""
+    n = grid.n
+    corr = np.zeros(max_lag + 1)
+    for y in states:
+        Pi = np.zeros((n + 1, 3))
+        Pi[1:-1] = y.reshape(n - 1, 6)[:, 3:]
+        R = np.empty((n + 1, 3, 3))
+        R[0] = np.eye(3)
+        steps = so3_exp(Pi[:-1] * grid.dm[:, None])
+        for j in range(n):
+            R[j + 1] = R[j] @ steps[j]
+        t = R[:, :, 0]  # e1 in the lab
+        for lag in range(max_lag + 1):
+            corr[lag] += np.mean(np.sum(t[: n + 1 - lag] * t[lag:], axis=1))
+    return corr / len(states)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("temperature", [1.0, 0.2])
+def test_tangent_correlation_decays_with_the_persistence_length(temperature):
+    """<t(0) . t(s)> = exp(-s / l_p), l_p = kR_perp / kB T: the fitted l_p within 3% at l_p = L and 5 L."""
+    grid = Grid(50)
+    run = brownian(Params(), 2.0, 1e-3, temperature, seed=21, grid=grid, n_out=1000)
+    lags = np.arange(1, 26)
+    corr = tangent_correlation(run.states[200:], grid, lags[-1])
+    s = lags * grid.dm[0]
+    l_p = -np.sum(s * s) / np.sum(s * np.log(corr[1:]))
+    assert abs(l_p * temperature - 1.0) < 0.03, l_p
