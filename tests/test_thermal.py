@@ -205,3 +205,45 @@ def test_tangent_correlation_decays_with_the_persistence_length(temperature):
     s = lags * grid.dm[0]
     l_p = -np.sum(s * s) / np.sum(s * np.log(corr[1:]))
     assert abs(l_p * temperature - 1.0) < 0.03, l_p
+
+
+def test_zero_temperature_is_the_deterministic_run_bit_for_bit():
+    import shapeflow as sf
+
+    a = sf.simulate(sf.Params(alpha=50.0), 0.05, n_out=5, grid=sf.Grid(20))
+    b = sf.simulate(sf.Params(alpha=50.0, temperature=0.0), 0.05, n_out=5, grid=sf.Grid(20))
+    assert np.array_equal(a["state"].values, b["state"].values) and np.array_equal(a["h"].values, b["h"].values)
+    assert "param_temperature" not in b.attrs  # run files and sweep digests of deterministic runs unchanged
+
+
+def test_simulate_with_temperature_is_seeded_and_stores_the_energies():
+    import shapeflow as sf
+
+    def run(seed):
+        return sf.simulate(sf.Params(temperature=0.1), 0.002, n_out=4, grid=sf.Grid(16), seed=seed)
+
+    a, b, c = run(3), run(3), run(4)
+    assert np.array_equal(a["state"].values, b["state"].values)
+    assert not np.array_equal(a["state"].values, c["state"].values)
+    assert a["energy"].sizes == {"t": 5, "field": 4} and a.attrs["thermal_seed"] == 3
+    assert float(a.attrs["param_temperature"]) == 0.1
+
+
+def test_cli_run_with_temperature_is_reproducible_and_refuses_bad_values(tmp_path):
+    import subprocess
+    import sys
+
+    import shapeflow as sf
+
+    def cli(*args):
+        return subprocess.run([sys.executable, "-m", "shapeflow", "run", "--n", "16", "--t-end", "0.002", "--n-out", "2",
+                               "--quiet", *args], capture_output=True, text=True, cwd=tmp_path)  # fmt: skip
+
+    for name in ("a.nc", "b.nc"):
+        assert cli("--temperature", "0.3", "--seed", "9", "--out", name).returncode == 0
+    a, b = sf.load(tmp_path / "a.nc"), sf.load(tmp_path / "b.nc")
+    assert np.array_equal(a["state"].values, b["state"].values)
+    for flag, value in (("--temperature", "-0.5"), ("--seed", "-2")):
+        done = cli("--temperature", "0.3", flag, value, "--out", "bad.nc")
+        assert done.returncode == 2 and flag in done.stderr and ">= 0" in done.stderr and "Traceback" not in done.stderr
+        assert not (tmp_path / "bad.nc").exists()

@@ -147,7 +147,7 @@ def _split_activities(activities: dict[str, str | None], profile: list[str]) -> 
 #: Options of ``run`` that the run file fixes: refused with --resume (by name).
 FIXED_BY_THE_FILE = (
     "preset", "alpha", "beta", "delta", "eps", "profile", "n", "spacing", "rtol", "atol", "method",
-    "n_out", "dt_out", "ic", "seed", "max_steps",
+    "n_out", "dt_out", "ic", "seed", "max_steps", "temperature",
 )  # fmt: skip
 
 
@@ -204,7 +204,10 @@ def run(
     n_out: Annotated[Optional[int], typer.Option(help="Number of output intervals [default: 200].")] = None,
     dt_out: Annotated[Optional[float], typer.Option(help="Output interval [T] (instead of --n-out).")] = None,
     ic: Annotated[str, typer.Option(help="Initial condition: paper or random.")] = "paper",
-    seed: Annotated[int, typer.Option(help="Seed (>= 0) of the random initial condition.")] = 0,
+    seed: Annotated[int, typer.Option(help="Seed (>= 0) of the random initial condition and of the thermal noise.")] = 0,
+    temperature: Annotated[
+        float, typer.Option(help="kB T [kR_perp/L] (>= 0; persistence length kR_perp/kB T); 0: the deterministic model.")
+    ] = 0.0,
     max_steps: Annotated[int, typer.Option(help="Step budget of the whole run.")] = 5_000_000,
     out: Annotated[Optional[Path], typer.Option(help="Output NetCDF file [default: run.nc, or the resumed file].")] = None,
     overwrite: Annotated[bool, typer.Option(help=OVERWRITE_HELP)] = False,
@@ -254,8 +257,11 @@ def run(
 
         if seed < 0:
             raise ParameterError(f"--seed {seed}: must be an integer >= 0")
+        if not (math.isfinite(temperature) and temperature >= 0.0):
+            raise ParameterError(f"--temperature {temperature}: must be finite and >= 0 (kB T in units of kR_perp/L)")
         numbers, profiles = _split_activities({"alpha": alpha, "beta": beta, "delta": delta, "eps": eps}, profile or [])
         params = Params.preset(preset, **numbers) if preset else Params(**numbers)
+        params = params.replace(temperature=temperature) if temperature > 0.0 else params
         grid = Grid(n=n, spacing=spacing)
         settings = SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps, **({} if method is None else {"method": method}))
         if not (math.isfinite(t_end) and t_end > 0):

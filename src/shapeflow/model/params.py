@@ -12,6 +12,8 @@ Names (used throughout the package):
 - ``eps``    polar chiral ("odd") force   f = ... + eps e1 x (Pi x e1)  [kR_perp / L^2]
 - ``delta``  apolar chiral active torque  m = e1 x (delta Pi + ...)   [kR_perp / L]
 - ``beta``   polar achiral active torque  m = ... + beta e1 x (Pi x e1) [kR_perp / L]
+- ``temperature``  kB T [kR_perp / L] (persistence length kR_perp / kB T), default 0: the
+  deterministic model; > 0 runs the thermal model (docs/theory.md, "Thermal fluctuations")
 """
 
 from __future__ import annotations
@@ -54,6 +56,7 @@ class Params:
     beta: float = 0.0
     delta: float = 0.0
     eps: float = 0.0
+    temperature: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -69,6 +72,8 @@ class Params:
                 raise ParameterError(f"parameter {f.name}={value} is not finite; a finite real number is required")
             if f.name in STIFFNESS_AND_DRAG and value <= 0.0:
                 raise ParameterError(f"parameter {f.name}={value} must be > 0 (a stiffness, drag or length)")
+            if f.name == "temperature" and value < 0.0:
+                raise ParameterError(f"parameter temperature={value} must be >= 0 (kB T in units of kR_perp / L)")
 
     @classmethod
     def preset(cls, name: str, **overrides: float | None) -> "Params":
@@ -84,7 +89,12 @@ class Params:
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict[str, float]:
-        return dataclasses.asdict(self)
+        """The fields; temperature only when nonzero, so that deterministic runs keep their
+        run-file attributes and sweep digests."""
+        d = dataclasses.asdict(self)
+        if d["temperature"] == 0.0:
+            del d["temperature"]
+        return d
 
     def coefficients(self, n_nodes: int) -> np.ndarray:
         """Per-node coefficient table, shape (10, n_nodes), rows in :data:`COEF_ROWS` order."""

@@ -12,15 +12,23 @@ times).
 
 from __future__ import annotations
 
+import math
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+import xarray as xr
 
 from shapeflow.model.grid import Grid
 from shapeflow.model.noise import FIELDS, equilibrium_std, velocity_noise_std
+from shapeflow.io.runfile import to_dataset
 from shapeflow.model.params import ParameterError, Params
+from shapeflow.numerics.stepping import SolverSettings, StepperState, Trajectory
 from shapeflow.numerics.stochastic import SCHEMES, run_steps, workspace
 
+#: Default (largest) time step of a thermal run [T]: resolves bending at N = 100.
+DEFAULT_DT = 1e-4
 #: Steps drawn and integrated per compiled call.
 CHUNK = 500
 #: Halvings of a failed step allowed before the run is given up.
@@ -80,13 +88,14 @@ def brownian(
     y0: np.ndarray | None = None,
     scheme: str = "shifted-euler",
     resume: tuple[np.ndarray, dict, int] | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> BrownianRun:
     """Integrate the thermal shape-space equations from t = 0 to t_end with steps dt [T].
 
     temperature: kB T [kR_perp / L] (> 0); seed: the generator's seed; y0: interior state
     (default: the straight rod); scheme: one of :data:`shapeflow.numerics.stochastic.SCHEMES`.
     resume = (state, rng_state, steps done) of an earlier run with the same arguments continues
-    it exactly: the noise of step k is row k of one PCG64 stream (6 N velocity normals, then
+    it exactly; progress(t) is called at every output. The noise of step k is row k of one PCG64 stream (6 N velocity normals, then
     6 (N-1) shift normals), and a halved step's bridge comes from a generator seeded with
     (seed, k), so the run does not depend on how it is cut.
     """
@@ -133,6 +142,8 @@ def brownian(
         if k % stride == 0 or k == n_steps:
             states.append(y.copy())
             times.append(k * dt)
+            if progress is not None:
+                progress(k * dt)
     return BrownianRun(np.array(times), np.array(states), energies, dt, temperature, scheme, newton, halved,
                        rng.bit_generator.state)  # fmt: skip
 
@@ -154,3 +165,37 @@ def _halved_step(y, Z, depth, dt, temperature, coef, grid, scale, theta, c, ws, 
         total += r if r >= 0 else _halved_step(y, Zh[0], depth + 1, h, temperature, coef, grid, scale, theta, c, ws,
                                                 rng, energy_row)  # fmt: skip
     return total
+
+
+def thermal_dataset(
+    params: Params,
+    grid: Grid,
+    t_out: np.ndarray,
+    y0: np.ndarray,
+    seed: int,
+    settings: SolverSettings,
+    progress: Callable[[float], None] | None = None,
+) -> xr.Dataset:
+    """A thermal run (``params.temperature`` > 0) as a run-file Dataset on the output times
+    t_out (equally spaced from 0): steps dt <= min(DEFAULT_DT, settings.h_max) that divide the
+    output interval; the same variables as a deterministic run (velocities: the deterministic
+    part at the stored states), plus ``energy`` (t, field) and the thermal attributes
+    ``thermal_seed``, ``thermal_dt``, ``thermal_scheme``, ``thermal_newton``, ``thermal_halved``."""
+    interval = float(t_out[1] - t_out[0])
+    per_out = max(1, math.ceil(interval / min(DEFAULT_DT, settings.h_max) - 1e-9))
+    dt = interval / per_out
+    n_out = t_out.size - 1
+    start = time.perf_counter()
+    run = brownian(params, float(t_out[-1]), dt, params.temperature, seed, grid, n_out, y0, progress=progress)
+    wall = time.perf_counter() - start
+    steps = len(run.energies)
+    # one Jacobian per Newton iteration; its residual and 18 complex-step evaluations (line-search trials not counted)
+    stats = {"solver_wall_s": wall, "n_steps": steps, "n_rhs_evals": 19 * run.newton, "n_jac_evals": run.newton}
+    traj = Trajectory(t_out, run.states, t_out, StepperState(i_out=t_out.size, h=dt, wall_s=wall), stats)
+    ds = to_dataset(traj, params, grid, settings)
+    ds["energy"] = (("t", "field"), np.vstack([np.full(4, np.nan), run.energies[per_out - 1 :: per_out]]),
+                    {"long_name": "elastic energy per field after the step ending at t", "units": "kR_perp/L"})  # fmt: skip
+    ds = ds.assign_coords(field=list(FIELDS))
+    ds.attrs.update({"thermal_seed": int(seed), "thermal_dt": dt, "thermal_scheme": run.scheme,
+                     "thermal_newton": int(run.newton), "thermal_halved": int(run.halved)})  # fmt: skip
+    return ds

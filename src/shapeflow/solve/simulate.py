@@ -32,6 +32,7 @@ from shapeflow.numerics.stepping import (
     Trajectory,
     output_times,
 )
+from shapeflow.solve.brownian import thermal_dataset
 from shapeflow.solve.integrate import integrate
 
 
@@ -98,6 +99,9 @@ def simulate(
     {field: number | (N+1,) array | f(u [L], t [T]) | expression} (see
     :mod:`shapeflow.model.coefficients`), overriding the same fields of ``params``.
 
+    With ``params.temperature`` > 0 the thermal model runs instead, its noise seeded by ``seed``
+    (:func:`shapeflow.solve.brownian.thermal_dataset`; uniform coefficients, no checkpoints).
+
     Returns an xarray Dataset (layout in :mod:`shapeflow.io.runfile`) with dims
     ``t`` (n_out + 1 frames), ``u`` (N + 1 nodes), ``component`` (3), ``unknown`` (6 (N - 1),
     the solver state) and ``step`` (accepted steps): h, Pi, v, Omega (t, u, component) in
@@ -110,6 +114,10 @@ def simulate(
     check_output_size(t_out.size, grid)
     y = initial_state(grid, y0, seed)
     profiles = profiles if isinstance(profiles, Profiles) else Profiles(dict(profiles or {}))
+    if params.temperature > 0.0:
+        if profiles.specs:
+            raise ParameterError("profiles with temperature > 0: the thermal model takes uniform coefficients only")
+        return thermal_dataset(params, grid, t_out, y, seed, settings, progress)
     return _run(params, grid, settings, profiles, t_out, y, None, progress, checkpoint, checkpoint_every, should_stop)
 
 
