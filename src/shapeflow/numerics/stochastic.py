@@ -35,7 +35,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from shapeflow.model.dynamics import rhs_from_velocities
+from shapeflow.model.dynamics import _hat, rhs_from_velocities
 from shapeflow.model.noise import elastic_energies, gradient_velocities
 from shapeflow.numerics.linalg import bt_factor, bt_solve
 
@@ -97,17 +97,6 @@ def jacobian_complex_step(y1, y0, s, xi, coef, dm, dn, dt, theta, c, cw, lower, 
                         upper[i, r, a] = d
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _add_hat(a0, a1, a2, out, r, c, s):
-    """out[r:r+3, c:c+3] += s * hat(a)."""
-    out[r + 0, c + 1] -= s * a2
-    out[r + 0, c + 2] += s * a1
-    out[r + 1, c + 0] += s * a2
-    out[r + 1, c + 2] -= s * a0
-    out[r + 2, c + 0] -= s * a1
-    out[r + 2, c + 1] += s * a0
-
-
 @njit(cache=True, error_model="numpy")
 def remove_direct_terms(V, diag, weight):
     """Take out of diag (N-1, 6, 6) weight times the direct terms of the velocities V (N, 6) in
@@ -116,9 +105,9 @@ def remove_direct_terms(V, diag, weight):
     for i in range(diag.shape[0]):
         v0, v1, v2 = 0.5 * (V[i, 0] + V[i + 1, 0]), 0.5 * (V[i, 1] + V[i + 1, 1]), 0.5 * (V[i, 2] + V[i + 1, 2])
         o0, o1, o2 = 0.5 * (V[i, 3] + V[i + 1, 3]), 0.5 * (V[i, 4] + V[i + 1, 4]), 0.5 * (V[i, 5] + V[i + 1, 5])
-        _add_hat(v0, v1, v2, diag[i], 0, 3, weight)
-        _add_hat(o0, o1, o2, diag[i], 0, 0, weight)
-        _add_hat(o0, o1, o2, diag[i], 3, 3, weight)
+        _hat(v0, v1, v2, diag[i], 0, 3, weight)
+        _hat(o0, o1, o2, diag[i], 0, 0, weight)
+        _hat(o0, o1, o2, diag[i], 3, 3, weight)
 
 
 @njit(cache=True, error_model="numpy")
