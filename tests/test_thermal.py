@@ -7,7 +7,16 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from shapeflow.model.dynamics import blocks_to_dense, midpoint_velocities, rhs_from_velocities
+from shapeflow.analysis.thermal import (
+    equipartition,
+    persistence_length,
+    tangent_correlation,
+)
+from shapeflow.model.dynamics import (
+    blocks_to_dense,
+    midpoint_velocities,
+    rhs_from_velocities,
+)
 from shapeflow.model.grid import Grid
 from shapeflow.model.noise import (
     FIELDS,
@@ -17,12 +26,8 @@ from shapeflow.model.noise import (
     velocity_noise_std,
 )
 from shapeflow.model.params import ParameterError, Params
-from shapeflow.numerics.se3 import so3_exp
 from shapeflow.numerics.stochastic import SCHEMES, jacobian_complex_step
 from shapeflow.solve.brownian import brownian
-
-#: Degrees of freedom per interior node of each field (FIELDS order).
-DOF = {"bending": 2, "twist": 1, "stretch": 1, "shear": 2}
 
 
 def _kinematic_matrix(y: np.ndarray, grid: Grid) -> np.ndarray:
@@ -124,19 +129,13 @@ def test_linear_stationary_covariance_of_each_scheme(dt):
     assert np.min(ratio["euler"]) < 1e-2  # stiff modes: 1 / (1 + lambda dt / 2)
 
 
-def _equipartition(run, n_nodes: int) -> dict[str, tuple[float, float]]:
-    """Mean energy / equipartition value and its block-mean standard error, per field."""
-    return {f: (m / (DOF[f] * n_nodes * run.temperature / 2), e / (DOF[f] * n_nodes * run.temperature / 2))
-            for f, (m, e) in run.mean_energy().items()}  # fmt: skip
-
-
 @pytest.mark.parametrize(("dt", "t_end"), [(1e-5, 0.03), (1e-4, 0.2), (1e-3, 1.0)])
 def test_equipartition_per_field_over_a_decade_of_steps(dt, t_end):
     """Mean elastic energy of bending, twist, stretch and shear = (dof) kB T / 2 within 3%
     (block-mean error well below that), at steps 1e3-1e8 times the stiff relaxation times."""
     grid = Grid(40)
     run = brownian(Params(), t_end, dt, temperature=0.2, seed=11, grid=grid)
-    ratios = _equipartition(run, grid.n - 1)
+    ratios = equipartition(run.mean_energy(), grid, run.temperature)
     for field in FIELDS:
         mean, err = ratios[field]
         assert abs(mean - 1.0) < 0.03, (field, mean, err)
@@ -148,7 +147,7 @@ def test_euler_and_midpoint_get_the_stiff_variances_wrong():
     to a few percent of equipartition; the midpoint rule's stiff modes never leave the start."""
     grid = Grid(40)
     for scheme in ("euler", "midpoint"):
-        ratios = _equipartition(brownian(Params(), 0.05, 1e-4, 0.2, seed=5, grid=grid, scheme=scheme), grid.n - 1)
+        ratios = equipartition(brownian(Params(), 0.05, 1e-4, 0.2, seed=5, grid=grid, scheme=scheme).mean_energy(), grid, 0.2)
         assert ratios["twist"][0] < 0.05, scheme
         if scheme == "euler":
             assert max(ratios["stretch"][0], ratios["shear"][0]) < 0.1
@@ -175,25 +174,6 @@ def test_bad_thermal_arguments_are_refused_by_name(arg, value):
                  scheme=kwargs["scheme"])  # fmt: skip
 
 
-def tangent_correlation(states: np.ndarray, grid: Grid, max_lag: int) -> np.ndarray:
-    """<e1(u_i) . e1(u_i + s)> over states and start nodes, s = lag du (uniform grid), lags
-    0..max_lag; frames by the Lie-Euler product e_(j+1) = e_j exp(hat(Pi_j) du) over the nodes."""
-    n = grid.n
-    corr = np.zeros(max_lag + 1)
-    for y in states:
-        Pi = np.zeros((n + 1, 3))
-        Pi[1:-1] = y.reshape(n - 1, 6)[:, 3:]
-        R = np.empty((n + 1, 3, 3))
-        R[0] = np.eye(3)
-        steps = so3_exp(Pi[:-1] * grid.dm[:, None])
-        for j in range(n):
-            R[j + 1] = R[j] @ steps[j]
-        t = R[:, :, 0]  # e1 in the lab
-        for lag in range(max_lag + 1):
-            corr[lag] += np.mean(np.sum(t[: n + 1 - lag] * t[lag:], axis=1))
-    return corr / len(states)
-
-
 #: Known defect (issue 17): at l_p = L and 5 L the shifted Euler scheme's stationary curvature
 #: has long-range correlations (variance of the rod-summed curvature 1.3-1.5 times Boltzmann's)
 #: and the fitted l_p comes out 14-34% short, more so at smaller steps; see docs/theory.md.
@@ -206,8 +186,5 @@ def test_tangent_correlation_decays_with_the_persistence_length(temperature):
     """<t(0) . t(s)> = exp(-s / l_p), l_p = kR_perp / kB T: the fitted l_p within 3% at l_p = L, 5 L, 50 L."""
     grid = Grid(50)
     run = brownian(Params(), 2.0, 1e-3, temperature, seed=21, grid=grid, n_out=1000)
-    lags = np.arange(1, 26)
-    corr = tangent_correlation(run.states[200:], grid, lags[-1])
-    s = lags * grid.dm[0]
-    l_p = -np.sum(s * s) / np.sum(s * np.log(corr[1:]))
+    l_p = persistence_length(tangent_correlation(run.states[200:], grid, 25), grid.dm[0])
     assert abs(l_p * temperature - 1.0) < 0.03, l_p

@@ -186,7 +186,7 @@ def _residual(y1, y0, s, xi, coef, dm, dn, dt, theta, c, scale, V, yw, out):
     for q in range(y1.shape[0]):
         out[q] = -(y1[q] - y0[q] - out[q])
         big = max(big, abs(out[q]) / scale[q])
-    return big if big < np.inf else np.inf
+    return min(np.inf, big)
 
 
 def workspace(n: int) -> tuple:

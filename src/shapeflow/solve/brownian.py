@@ -20,9 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
+from shapeflow.io.runfile import to_dataset
 from shapeflow.model.grid import Grid
 from shapeflow.model.noise import FIELDS, equilibrium_std, velocity_noise_std
-from shapeflow.io.runfile import to_dataset
 from shapeflow.model.params import ParameterError, Params
 from shapeflow.numerics.stepping import SolverSettings, StepperState, Trajectory
 from shapeflow.numerics.stochastic import SCHEMES, run_steps, workspace
@@ -103,7 +103,7 @@ def brownian(
     if temperature == 0.0:
         raise ParameterError("temperature=0 is the deterministic model: use shapeflow.simulate")
     grid = Grid() if grid is None else grid
-    n_steps = max(1, int(round(t_end / dt)))
+    n_steps = max(1, round(t_end / dt))
     stride = max(1, n_steps // n_out)
     rng = np.random.Generator(np.random.PCG64(seed))
     y = np.zeros(grid.n_unknowns) if y0 is None else np.array(y0, dtype=float)
