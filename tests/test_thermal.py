@@ -3,6 +3,10 @@ equilibrium it must reach (docs/theory.md, "Thermal fluctuations")."""
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 import scipy.linalg
@@ -188,3 +192,22 @@ def test_tangent_correlation_decays_with_the_persistence_length(temperature):
     run = brownian(Params(), 2.0, 1e-3, temperature, seed=21, grid=grid, n_out=1000)
     l_p = persistence_length(tangent_correlation(run.states[200:], grid, 25), grid.dm[0])
     assert abs(l_p * temperature - 1.0) < 0.03, l_p
+
+
+def test_summary_of_a_thermal_run_reports_equipartition_not_drift_speeds(tmp_path):
+    """Through the CLI: a thermal run's stored v, Omega are the drift at noisy states, so summary
+    leaves every speed, rate, period and exponent None (with a note) and reports the energy per
+    field over its equipartition value (the 3% physics test is test_equipartition_* above; here
+    the keys, on a short run)."""
+    out = tmp_path / "th.nc"
+    run = [sys.executable, "-m", "shapeflow", "run", "--temperature", "0.2", "--seed", "3", "--n", "20",
+           "--t-end", "0.02", "--n-out", "100", "--out", str(out), "--quiet"]  # fmt: skip
+    assert subprocess.run(run, capture_output=True, text=True).returncode == 0
+    done = subprocess.run([sys.executable, "-m", "shapeflow", "summary", str(out), "--json"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    s = json.loads(done.stdout)
+    assert s["temperature"] == 0.2 and "thermal run" in s["thermal_note"]
+    assert all(s[key] is None for key in ("speed_mean", "angular_speed_mean", "dkappa_dt_mean", "com_speed", "period"))
+    assert set(s["equipartition"]) == {"bending", "twist", "stretch", "shear"}
+    for ratio, error in s["equipartition"].values():
+        assert error > 0 and abs(ratio - 1) < 5 * error + 0.05

@@ -45,6 +45,8 @@ def summary(
     largest Lyapunov exponent of aperiodic dynamics (by the variational equation, ``lyapunov_t``
     [T] long, default: until its 95% interval is within +-15%). Units: :data:`UNITS`."""
     grid = grid_of(ds)
+    if "energy" in ds:
+        return thermal_summary(ds)
     last = ds.isel(t=-1)
     kappa = last["kappa"].values
     speed_mean, speed_spread = _mean_and_spread(last["v"].values, grid.weights, 1.0)
@@ -79,6 +81,52 @@ def summary(
 
     out.update(attractor_summary(ds, compute_lyapunov=lyapunov, lyapunov_t=lyapunov_t))
     return out
+
+
+#: The keys of :func:`summary` that a thermal run leaves None: its stored v, Omega and d kappa/dt
+#: are the deterministic drift at noisy states (white noise has no instantaneous velocity).
+DRIFT_KEYS = (
+    "speed_mean", "speed_spread", "angular_speed_mean", "angular_speed_spread", "dkappa_dt_mean", "com_speed",
+    "rotation_rate", "period", "period_error", "frame_period", "frame_period_error", "lyapunov",
+)  # fmt: skip
+
+
+def thermal_summary(ds: xr.Dataset) -> dict[str, object]:
+    """:func:`summary` of a thermal run (``Params.temperature`` > 0): the keys of a deterministic
+    run, those of :data:`DRIFT_KEYS` None with a ``thermal_note``, the classification
+    ``undetermined``, and ``equipartition``: per field, the mean elastic energy over its
+    equipartition value with its standard error, {field: [ratio, error]}, over the saved frames
+    after the first 20% (see :func:`shapeflow.analysis.thermal.equipartition`; None below 10 frames)."""
+    from shapeflow.analysis.thermal import equipartition
+    from shapeflow.solve.brownian import mean_energy
+
+    grid = grid_of(ds)
+    config = json.loads(ds.attrs["config_json"])
+    temperature = float(config["params"]["temperature"])
+    kappa = ds["kappa"].values[-1]
+    energies = ds["energy"].values[1:]  # frame 0 is the initial state (no step)
+    blocks = min(20, len(energies) // 4)
+    ratios = equipartition(mean_energy(energies, 0.2, blocks), grid, temperature) if blocks >= 2 else None
+    stats = config["stats"]
+    return {
+        "t_end": float(ds["t"].values[-1]),
+        "complete": bool(config["complete"]),
+        "status": config["status"],
+        "message": config["message"],
+        "temperature": temperature,
+        **dict.fromkeys(DRIFT_KEYS),
+        "thermal_note": "a thermal run: its stored v, Omega and d kappa/dt are the deterministic drift at noisy "
+        "states, so speeds, rates, periods and exponents are not measured; see equipartition and docs/theory.md",
+        "equipartition": None if ratios is None else {field: list(value) for field, value in ratios.items()},
+        "kappa_bar": float(grid.integrate(kappa)),
+        "kappa_max": float(kappa.max()),
+        "classification": "undetermined",
+        "classification_reason": "a thermal run: the attractor classes are those of the deterministic dynamics",
+        "solver_wall_s": float(stats["solver_wall_s"]),
+        "n_steps": int(stats["n_steps"]),
+        "params": config["params"],
+        "grid": config["grid"],
+    }
 
 
 def _rigid_motion(ds: xr.Dataset) -> dict[str, object]:

@@ -206,7 +206,7 @@ def run(
     ic: Annotated[str, typer.Option(help="Initial condition: paper or random.")] = "paper",
     seed: Annotated[int, typer.Option(help="Seed (>= 0) of the random initial condition and of the thermal noise.")] = 0,
     temperature: Annotated[
-        float, typer.Option(help="kB T [kR_perp/L] (>= 0; persistence length kR_perp/kB T); 0: the deterministic model.")
+        float, typer.Option(help="kB T [kR_perp/L] (>= 0; persistence length kR_perp/kB T); 0: the deterministic model. Experimental: equipartition per field holds to ~1%, but at strong noise (persistence length <~ 5 L) the tangent correlation decays 14-34% too fast (docs: Thermal fluctuations).")
     ] = 0.0,
     max_steps: Annotated[int, typer.Option(help="Step budget of the whole run.")] = 5_000_000,
     out: Annotated[Optional[Path], typer.Option(help="Output NetCDF file [default: run.nc, or the resumed file].")] = None,
@@ -348,7 +348,7 @@ def summary(
             continue
         unit = f" {UNITS[key]}" if key in UNITS and value is not None else ""
         typer.echo(f"{key:>22}  {value:.6g}{unit}" if isinstance(value, float) else f"{key:>22}  {value}{unit}")
-    for key in ("lyapunov", "lyapunov_spectrum", "floquet"):
+    for key in ("lyapunov", "lyapunov_spectrum", "floquet", "equipartition"):
         if isinstance(result.get(key), dict):
             typer.echo(f"{key:>22}  {_describe(key, result[key])}")
 
@@ -366,7 +366,9 @@ def _progress_lines_on_stderr() -> None:
 
 
 def _describe(key: str, d: dict) -> str:
-    """One line for the Lyapunov / Floquet results of the summary."""
+    """One line for the Lyapunov / Floquet / equipartition results of the summary."""
+    if key == "equipartition":
+        return ", ".join(f"{field} {ratio:.3f} +- {err:.3f}" for field, (ratio, err) in d.items()) + " (energy / its equipartition value)"
     if key == "lyapunov":
         lo, hi = d["ci"]
         return f"{d['exponent']:.4g} 1/T, 95% interval [{lo:.4g}, {hi:.4g}] ({d['method']}, run {d['t_run']:.3g} T)"

@@ -58,11 +58,19 @@ class BrownianRun:
     rng_state: dict
 
     def mean_energy(self, burn_in: float = 0.2, blocks: int = 20) -> dict[str, tuple[float, float]]:
-        """Time-averaged elastic energy per field after dropping the first ``burn_in`` of the
-        steps, with the standard error from ``blocks`` block means: {field: (mean, error)}."""
-        e = self.energies[int(burn_in * len(self.energies)) :]
-        e = e[: len(e) // blocks * blocks].reshape(blocks, -1, 4).mean(axis=1)
-        return {f: (float(e[:, i].mean()), float(e[:, i].std(ddof=1) / np.sqrt(blocks))) for i, f in enumerate(FIELDS)}
+        """:func:`mean_energy` of this run's steps."""
+        return mean_energy(self.energies, burn_in, blocks)
+
+
+def mean_energy(energies: np.ndarray, burn_in: float = 0.2, blocks: int = 20) -> dict[str, tuple[float, float]]:
+    """Time-averaged elastic energy per field of ``energies`` (n, 4) [kR_perp / L] after dropping
+    the first ``burn_in`` of them, with the standard error from ``blocks`` block means:
+    {field: (mean, error)}."""
+    e = energies[int(burn_in * len(energies)) :]
+    if len(e) < 2 * blocks:
+        raise ParameterError(f"{len(e)} energies after the burn-in are too few for {blocks} block means")
+    e = e[: len(e) // blocks * blocks].reshape(blocks, -1, 4).mean(axis=1)
+    return {f: (float(e[:, i].mean()), float(e[:, i].std(ddof=1) / np.sqrt(blocks))) for i, f in enumerate(FIELDS)}
 
 
 def check_thermal(temperature: float, seed: int, dt: float, scheme: str) -> None:
