@@ -17,6 +17,7 @@ from shapeflow.analysis import attractors as at
 from shapeflow.io.runfile import coefficients_of, grid_of, params_of
 from shapeflow.model import dynamics, initial
 from shapeflow.model.params import ParameterError
+from shapeflow.numerics import rodas
 from shapeflow.solve import stability
 from shapeflow.solve.integrate import integrate, tangent_flow
 
@@ -319,7 +320,7 @@ def test_tangent_vector_is_the_derivative_of_the_flow():
     assert np.abs(w - fd).max() < 1e-6 * np.abs(fd).max()
 
 
-@pytest.mark.parametrize("method, order", [("rodas4", 4), ("rodas5", 5)])
+@pytest.mark.parametrize("method, order", [(name, tableau.order) for name, tableau in rodas.METHODS.items()])
 def test_tangent_integration_converges_at_the_design_order(method, order):
     """Fixed steps (error test off): the tangent vector's error at t = 0.5 falls like h^order,
     as the trajectory's does (the exact block-triangular Jacobian, H = J'(y)[w] included)."""

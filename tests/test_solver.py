@@ -8,6 +8,7 @@ from scipy.optimize import brentq
 
 import shapeflow as sf
 from shapeflow.model import initial
+from shapeflow.numerics import rodas
 from shapeflow.numerics.stepping import output_times
 from shapeflow.solve.integrate import integrate
 
@@ -149,7 +150,7 @@ def test_initial_condition_as_callables_equals_arrays_and_the_paper_default():
     np.testing.assert_array_equal(from_callables["Pi"].values, default["Pi"].values)
 
 
-@pytest.mark.parametrize("method, order", [("rodas4", 4), ("rodas5", 5)])
+@pytest.mark.parametrize("method, order", [(name, tableau.order) for name, tableau in rodas.METHODS.items()])
 def test_time_stepper_converges_at_its_design_order(method, order):
     """Fixed steps (the error test switched off by loose tolerances) on a rod with O(1) stiffnesses
     and drags, all activities on: the error at t = 0.5 against a tight adaptive reference falls

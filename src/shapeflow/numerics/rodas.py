@@ -25,8 +25,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from shapeflow.model.dynamics import jacobian_into, rhs_into, shape_channels_into
-from shapeflow.numerics.linalg import bt_factor, bt_solve
+from shapeflow.model import interface as model
+from shapeflow.numerics.linalg import BLOCK, bt_factor, bt_solve
 
 
 class Tableau(NamedTuple):
@@ -143,9 +143,6 @@ STATUS_TEXT = {
     NOT_FINITE: "the solution became non-finite (NaN/inf) and step reduction did not cure it",
 }
 
-#: Imaginary step of the complex-step Jacobian-vector product (exact to round-off for any tiny step).
-STEP = 1e-30
-
 # stats slots
 S_STEPS, S_REJECT, S_RHS, S_JAC, S_LU, S_SOLVE = range(6)
 N_STATS = 6
@@ -159,59 +156,6 @@ def _error_norm(k6, y0, y1, rtol, atol):
         e = k6[i] / sk
         s += e * e
     return np.sqrt(s / y0.shape[0])
-
-
-@njit(cache=True, error_model="numpy")
-def coef_at(t, coef, rows, knots, poly):
-    """Overwrite the time-dependent rows of coef (10, N+1) with their values at t (see
-    :class:`shapeflow.model.coefficients.CoefficientTable`); no-op when rows is empty."""
-    if rows.shape[0] == 0:
-        return
-    m = knots.shape[0]
-    lo, hi = 0, m - 1
-    while hi - lo > 1:  # bisection for knots[lo] <= t < knots[hi]
-        mid = (lo + hi) // 2
-        if knots[mid] <= t:
-            lo = mid
-        else:
-            hi = mid
-    s = t - knots[lo]
-    for r in range(rows.shape[0]):
-        row = rows[r]
-        for j in range(coef.shape[1]):
-            coef[row, j] = ((poly[lo, 0, r, j] * s + poly[lo, 1, r, j]) * s + poly[lo, 2, r, j]) * s + poly[lo, 3, r, j]
-
-
-@njit(cache=True, error_model="numpy")
-def _tangent_rhs(y, w, coef, dm, dn, Vc, yc, fc, out):
-    """out = J(y) w, exact to round-off by a complex step through the compiled right-hand side
-    (yc, Vc, fc: complex workspaces of the shapes of y, (N, 6), y)."""
-    for j in range(y.shape[0]):
-        yc[j] = complex(y[j], STEP * w[j])
-    rhs_into(yc, coef, dm, dn, Vc, fc)
-    for j in range(y.shape[0]):
-        out[j] = fc[j].imag / STEP
-
-
-@njit(cache=True, error_model="numpy")
-def _second_derivative(y, w, coef, dm, dn, V, B, Jl, Jd, Ju, Hl, Hd, Hu, ys):
-    """H = J'(y)[w] (block diagonals, (nb, 6, 6) each) = (J(y + e w) - J(y - e w)) / (2 e):
-    exact for any e, J being quadratic in y (the right-hand side is a cubic polynomial)."""
-    wmax = np.max(np.abs(w))
-    e = max(1.0, np.max(np.abs(y))) / wmax if wmax > 0 else 1.0
-    for j in range(y.shape[0]):
-        ys[j] = y[j] + e * w[j]
-    jacobian_into(ys, coef, dm, dn, V, B, Hl, Hd, Hu)
-    for j in range(y.shape[0]):
-        ys[j] = y[j] - e * w[j]
-    jacobian_into(ys, coef, dm, dn, V, B, Jl, Jd, Ju)
-    s = 0.5 / e
-    Hl -= Jl
-    Hd -= Jd
-    Hu -= Ju
-    Hl *= s
-    Hd *= s
-    Hu *= s
 
 
 @njit(cache=True, error_model="numpy")
@@ -231,21 +175,131 @@ def _block_matvec_add(lower, diag, upper, x, out):
             out[o + r] += acc
 
 
+
+@njit(cache=True, error_model="numpy")
+def _linearise(m, t, y, W, Jl, Jd, Ju, Hl, Hd, Hu, ft, Wt, fm, wm):
+    """The step's linearisation at (t, y): the off-diagonal blocks of I / (gamma h) - J into Jl, Ju
+    and J into Jd; H = J'(y)[w] per tangent vector; for a non-autonomous model (time_step > 0)
+    the centred time derivatives ft = d rhs / dt and Wt = d (J w) / dt at fixed y, w
+    (fm, wm: workspaces). Returns the number of right-hand sides it evaluated."""
+    p = W.shape[0]
+    n = y.shape[0]
+    n_rhs = 0
+    dt = model.time_step(m)
+    if dt > 0.0:
+        model.set_time(m, t + dt)
+        model.rhs(m, y, ft)
+        for q in range(p):
+            model.jvp(m, y, W[q], Wt[q])
+        model.set_time(m, t - dt)
+        model.rhs(m, y, fm)
+        for j in range(n):
+            ft[j] = (ft[j] - fm[j]) / (2.0 * dt)
+        for q in range(p):
+            model.jvp(m, y, W[q], wm)
+            for j in range(n):
+                Wt[q, j] = (Wt[q, j] - wm[j]) / (2.0 * dt)
+        n_rhs = 2
+        model.set_time(m, t)
+    for q in range(p):
+        model.jacobian_derivative(m, y, W[q], Hl[q], Hd[q], Hu[q])
+    model.jacobian(m, y, Jl, Jd, Ju)
+    Jl *= -1.0  # off-diagonal blocks of I / (gamma h) - J
+    Ju *= -1.0
+    return n_rhs
+
+
+@njit(cache=True, error_model="numpy")
+def _stages(m, t, h, y, f0, W, timed, ft, Wt, Hl, Hd, Hu, Dinv, Lc, Uc, K, KW, ys, ws, W1, a, C, c, d):
+    """The s stages of one step from (t, y) with the factorised I / (gamma h) - J (Dinv, Lc, Uc):
+    K (s, n) the increments, ys the new point (stiffly accurate: the last stage's point plus its
+    increment); per tangent vector q, KW[q] the increments and W1[q] the new vector."""
+    n = y.shape[0]
+    s = c.shape[0]
+    p = W.shape[0]
+    for i in range(s):
+        k = K[i]
+        ys[:] = y
+        for mm in range(i):
+            am = a[i, mm]
+            if am != 0.0:
+                km = K[mm]
+                for j in range(n):
+                    ys[j] += am * km[j]
+        model.set_time(m, t + c[i] * h)
+        if i == 0:
+            k[:] = f0
+        else:
+            model.rhs(m, ys, k)
+        if timed:
+            for j in range(n):
+                k[j] += (h * d[i]) * ft[j]
+        for mm in range(i):
+            cm = C[i, mm] / h
+            km = K[mm]
+            for j in range(n):
+                k[j] += cm * km[j]
+        bt_solve(Dinv, Lc, Uc, k)
+        for q in range(p):
+            kw = KW[q, i]
+            ws[:] = W[q]
+            for mm in range(i):
+                am = a[i, mm]
+                if am != 0.0:
+                    for j in range(n):
+                        ws[j] += am * KW[q, mm, j]
+            model.jvp(m, ys, ws, kw)
+            if timed:
+                for j in range(n):
+                    kw[j] += (h * d[i]) * Wt[q, j]
+            for mm in range(i):
+                cm = C[i, mm] / h
+                for j in range(n):
+                    kw[j] += cm * KW[q, mm, j]
+            _block_matvec_add(Hl[q], Hd[q], Hu[q], k, kw)
+            bt_solve(Dinv, Lc, Uc, kw)
+            if i == s - 1:  # stiffly accurate, as for y below
+                for j in range(n):
+                    W1[q, j] = ws[j] + kw[j]
+    for j in range(n):  # stiffly accurate: the last stage's point plus its increment
+        ys[j] += K[s - 1, j]
+
+
+@njit(cache=True, error_model="numpy")
+def _factor(err, expo):
+    """h / h_new of the standard controller for the error norm err (>= 1e-10), clipped."""
+    return max(1.0 / FAC_MAX, min(1.0 / FAC_MIN, err**expo / SAFETY))
+
+
+@njit(cache=True, error_model="numpy")
+def _accepted_factor(err, h, ctrl, expo, last):
+    """h / h_new after an accepted step of size h with error norm err: the larger of the
+    standard and Gustafsson's predictive factor (from ctrl = (last accepted h, its error));
+    ctrl is updated unless the step was clipped to the end of the interval (last)."""
+    fac_new = _factor(err, expo)
+    if ctrl[0] > 0.0:
+        fac_gus = (ctrl[0] / h) * (err * err / ctrl[1]) ** expo / SAFETY
+        fac_gus = max(1.0 / FAC_MAX, min(1.0 / FAC_MIN, fac_gus))
+        fac_new = max(fac_new, fac_gus)
+    if not last:
+        ctrl[0] = h
+        ctrl[1] = max(1e-2, err)
+    return fac_new
+
+
 @njit(cache=True, error_model="numpy")
 def advance(
-    y, f0, t, h, t_stop, coef, rows, knots, poly, dm, dn, rtol, atol, h_max, h_min, max_steps, stats, ctrl,
-    rec_t, rec_v, rec_n, rec_g, chan_w, W, tangent_error, step_limit, gamma, a, C, c, d, order,
+    m, y, f0, t, h, t_stop, rtol, atol, h_max, h_min, max_steps, stats, ctrl, rec_t, rec_n, rec,
+    W, tangent_error, step_limit, gamma, a, C, c, d, order,
 ):  # fmt: skip
-    """Integrate dy/dt = rhs(y; coef(t)) from t to exactly t_stop, in place.
+    """Integrate dy/dt = rhs(t, y) of the model m (:mod:`shapeflow.model.interface`) from t to
+    exactly t_stop, in place.
 
-    y, f0: state and rhs at t, (n,), updated. h: proposed step. coef (10, N+1): the
-    coefficients, with rows/knots/poly their time dependence (empty rows: constant; then
-    coef is never written). ctrl (2,): controller memory (last accepted h, its error), kept
-    between calls; ctrl[0] <= 0 means none yet. rec_t (M,), rec_v (M, 6), rec_n (1,): the
-    step record, (t, v, Omega at u = 0) after every accepted step, rec_n[0] entries used; the
-    call returns RECORD_FULL before a step that would not fit (M = 0: no record).
-    rec_g (M, 2K), chan_w (8, n/6): the shape channels and their rates after every step
-    (:func:`shapeflow.model.dynamics.shape_channels_into`; chan_w with 0 rows: none recorded).
+    y, f0: state and rhs at t, (n,), updated (n = 6 n_blocks). h: proposed step. ctrl (2,):
+    controller memory (last accepted h, its error), kept between calls; ctrl[0] <= 0 means none
+    yet. rec_t (M,), rec_n (1,): the step record, t after every accepted step and the model's
+    record row (``record(m, y, f, rec, q)``, rec a tuple of arrays of M rows), rec_n[0] entries
+    used; the call returns RECORD_FULL before a step that would not fit (M = 0: no record).
     W (p, n): tangent vectors, advanced by the variational equation w' = J(y) w with the same
     method (stage k_w = M^-1 (J(Y_i) W_i + sum C k_w / h + H k_y), H = J'(y)[w], M the one
     factorised matrix), in the error norm only if ``tangent_error``; p = 0: none. The call
@@ -254,20 +308,18 @@ def advance(
     Returns (status, t, h) with h the step proposed for the next call.
     """
     n = y.shape[0]
-    nb = n // 6
+    nb = n // BLOCK
     s = c.shape[0]
     p = W.shape[0]
-    V = np.empty((dm.shape[0], 6))
-    B = np.zeros((dm.shape[0], 2, 6, 6))
-    Jl = np.empty((nb, 6, 6))
-    Jd = np.empty((nb, 6, 6))
-    Ju = np.empty((nb, 6, 6))
-    Ad = np.empty((nb, 6, 6))
-    Dinv = np.empty((nb, 6, 6))
-    Lc = np.empty((nb, 6, 6))
-    Uc = np.empty((nb, 6, 6))
-    work = np.empty((6, 6))
-    piv = np.empty(6, dtype=np.int64)
+    Jl = np.empty((nb, BLOCK, BLOCK))
+    Jd = np.empty((nb, BLOCK, BLOCK))
+    Ju = np.empty((nb, BLOCK, BLOCK))
+    Ad = np.empty((nb, BLOCK, BLOCK))
+    Dinv = np.empty((nb, BLOCK, BLOCK))
+    Lc = np.empty((nb, BLOCK, BLOCK))
+    Uc = np.empty((nb, BLOCK, BLOCK))
+    work = np.empty((BLOCK, BLOCK))
+    piv = np.empty(BLOCK, dtype=np.int64)
     K = np.empty((s, n))
     f1 = np.empty(n)
     ft = np.zeros(n)  # d rhs / dt at fixed y (non-autonomous problems only)
@@ -277,21 +329,13 @@ def advance(
     KW = np.empty((p, s, n))
     Wt = np.zeros((p, n))  # d (J w) / dt at fixed y, w (non-autonomous problems only)
     W1 = np.empty((p, n))
-    Hl = np.empty((p, nb, 6, 6))
-    Hd = np.empty((p, nb, 6, 6))
-    Hu = np.empty((p, nb, 6, 6))
-    Tl = np.empty((nb, 6, 6))
-    Td = np.empty((nb, 6, 6))
-    Tu = np.empty((nb, 6, 6))
+    Hl = np.empty((p, nb, BLOCK, BLOCK))
+    Hd = np.empty((p, nb, BLOCK, BLOCK))
+    Hu = np.empty((p, nb, BLOCK, BLOCK))
     ws = np.empty(n)
     wm = np.empty(n)
-    Vc = np.empty((dm.shape[0], 6), dtype=np.complex128)
-    yc = np.empty(n, dtype=np.complex128)
-    fc = np.empty(n, dtype=np.complex128)
-    timed = rows.shape[0] > 0
+    timed = model.time_step(m) > 0.0
     recording = rec_t.shape[0] > 0
-    channels = chan_w.shape[0] > 0
-    c_base = 0.5 * dm[0] / (0.5 * (dm[0] + dm[1]))  # linear extrapolation of midpoints 0, 1 to u = 0
     expo = 1.0 / order
     status = OK
     need_jac = True
@@ -307,27 +351,7 @@ def advance(
             status = PAUSED
             break
         if need_jac:
-            if timed:
-                dt = 1e-4 * (knots[1] - knots[0])
-                coef_at(t + dt, coef, rows, knots, poly)
-                rhs_into(y, coef, dm, dn, V, ft)
-                for q in range(p):
-                    _tangent_rhs(y, W[q], coef, dm, dn, Vc, yc, fc, Wt[q])
-                coef_at(t - dt, coef, rows, knots, poly)
-                rhs_into(y, coef, dm, dn, V, fm)
-                for j in range(n):
-                    ft[j] = (ft[j] - fm[j]) / (2.0 * dt)
-                for q in range(p):
-                    _tangent_rhs(y, W[q], coef, dm, dn, Vc, yc, fc, wm)
-                    for j in range(n):
-                        Wt[q, j] = (Wt[q, j] - wm[j]) / (2.0 * dt)
-                stats[S_RHS] += 2
-                coef_at(t, coef, rows, knots, poly)
-            for q in range(p):
-                _second_derivative(y, W[q], coef, dm, dn, V, B, Tl, Td, Tu, Hl[q], Hd[q], Hu[q], ys)
-            jacobian_into(y, coef, dm, dn, V, B, Jl, Jd, Ju)
-            Jl *= -1.0  # off-diagonal blocks of I / (gamma h) - J
-            Ju *= -1.0
+            stats[S_RHS] += _linearise(m, t, y, W, Jl, Jd, Ju, Hl, Hd, Hu, ft, Wt, fm, wm)
             stats[S_JAC] += 1
             need_jac = False
         h = min(h, h_max)
@@ -338,60 +362,15 @@ def advance(
             last = True
         fac = 1.0 / (gamma * h)
         for i in range(nb):
-            for r in range(6):
-                for q in range(6):
+            for r in range(BLOCK):
+                for q in range(BLOCK):
                     Ad[i, r, q] = -Jd[i, r, q]
                 Ad[i, r, r] += fac
         stats[S_LU] += 1
         ok = bt_factor(Jl, Ad, Ju, Dinv, Lc, Uc, work, piv)
         err = np.inf
         if ok:
-            for i in range(s):
-                k = K[i]
-                ys[:] = y
-                for m in range(i):
-                    am = a[i, m]
-                    if am != 0.0:
-                        km = K[m]
-                        for j in range(n):
-                            ys[j] += am * km[j]
-                coef_at(t + c[i] * h, coef, rows, knots, poly)
-                if i == 0:
-                    k[:] = f0
-                else:
-                    rhs_into(ys, coef, dm, dn, V, k)
-                if timed:
-                    for j in range(n):
-                        k[j] += (h * d[i]) * ft[j]
-                for m in range(i):
-                    cm = C[i, m] / h
-                    km = K[m]
-                    for j in range(n):
-                        k[j] += cm * km[j]
-                bt_solve(Dinv, Lc, Uc, k)
-                for q in range(p):
-                    kw = KW[q, i]
-                    ws[:] = W[q]
-                    for m in range(i):
-                        am = a[i, m]
-                        if am != 0.0:
-                            for j in range(n):
-                                ws[j] += am * KW[q, m, j]
-                    _tangent_rhs(ys, ws, coef, dm, dn, Vc, yc, fc, kw)
-                    if timed:
-                        for j in range(n):
-                            kw[j] += (h * d[i]) * Wt[q, j]
-                    for m in range(i):
-                        cm = C[i, m] / h
-                        for j in range(n):
-                            kw[j] += cm * KW[q, m, j]
-                    _block_matvec_add(Hl[q], Hd[q], Hu[q], k, kw)
-                    bt_solve(Dinv, Lc, Uc, kw)
-                    if i == s - 1:  # stiffly accurate, as for y below
-                        for j in range(n):
-                            W1[q, j] = ws[j] + kw[j]
-            for j in range(n):  # stiffly accurate: the last stage's point plus its increment
-                ys[j] += K[s - 1, j]
+            _stages(m, t, h, y, f0, W, timed, ft, Wt, Hl, Hd, Hu, Dinv, Lc, Uc, K, KW, ys, ws, W1, a, C, c, d)
             stats[S_RHS] += s - 1
             stats[S_SOLVE] += s * (1 + p)
             err = _error_norm(K[s - 1], y, ys, rtol, atol)
@@ -399,12 +378,12 @@ def advance(
                 for q in range(p):
                     err = max(err, _error_norm(KW[q, s - 1], W[q], W1[q], rtol, atol))
         if np.isfinite(err) and err <= 1.0:
-            rhs_into(ys, coef, dm, dn, V, f1)  # rhs at the new point: next step's first stage
+            model.rhs(m, ys, f1)  # rhs at the new point: next step's first stage
             stats[S_RHS] += 1
             if not np.all(np.isfinite(f1)):
                 err = np.inf
         if not np.isfinite(err):
-            coef_at(t, coef, rows, knots, poly)
+            model.set_time(m, t)
             stats[S_REJECT] += 1
             h *= 0.1
             if h < h_min:
@@ -412,37 +391,26 @@ def advance(
                 break
             continue
         err = max(err, 1e-10)
-        fac_new = max(1.0 / FAC_MAX, min(1.0 / FAC_MIN, err**expo / SAFETY))
         if err <= 1.0:
-            t_new = t_stop if last else t + h
-            if ctrl[0] > 0.0:
-                fac_gus = (ctrl[0] / h) * (err * err / ctrl[1]) ** expo / SAFETY
-                fac_gus = max(1.0 / FAC_MAX, min(1.0 / FAC_MIN, fac_gus))
-                fac_new = max(fac_new, fac_gus)
-            if not last:
-                ctrl[0] = h
-                ctrl[1] = max(1e-2, err)
+            fac_new = _accepted_factor(err, h, ctrl, expo, last)
+            t = t_stop if last else t + h
             y[:] = ys
             f0[:] = f1
             W[:, :] = W1
-            t = t_new
             stats[S_STEPS] += 1
             accepted += 1
-            if recording:  # V holds the midpoint velocities of the new state (from f1)
+            if recording:  # the model's workspaces hold the rhs evaluation of f1
                 q = rec_n[0]
                 rec_t[q] = t
-                for r in range(6):
-                    rec_v[q, r] = V[0, r] - c_base * (V[1, r] - V[0, r])
-                if channels:
-                    shape_channels_into(y, f1, chan_w, rec_g[q])
+                model.record(m, y, f1, rec, q)
                 rec_n[0] = q + 1
             need_jac = True
             # a step clipped to t_stop says little about the next: keep the planned one
             h = h_try if last else h / fac_new
         else:
-            coef_at(t, coef, rows, knots, poly)
+            model.set_time(m, t)
             stats[S_REJECT] += 1
-            h = h / fac_new
+            h = h / _factor(err, expo)
             if h < h_min:
                 status = STEP_COLLAPSE
                 break

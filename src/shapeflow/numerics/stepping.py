@@ -142,9 +142,10 @@ class StepRecord:
     def full(self) -> bool:
         return int(self._n[0]) == self._t.size
 
-    def buffers(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(rec_t, rec_v, rec_n, rec_g) for :func:`shapeflow.numerics.rodas.advance`."""
-        return self._t, self._V, self._n, self._G
+    def buffers(self) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+        """(rec_t, rec_n, (V, G)) for :func:`shapeflow.numerics.rodas.advance` (the last: the rod's
+        record, :func:`shapeflow.model.rod.record`)."""
+        return self._t, self._n, (self._V, self._G)
 
     @property
     def t(self) -> np.ndarray:

@@ -1,8 +1,9 @@
 """Stiff time integration of the shape-space system: settings, output schedule, failures.
 
 :func:`integrate` advances the interior state y of :mod:`shapeflow.model.dynamics` with the
-compiled Rosenbrock stepper (:mod:`shapeflow.numerics.rodas`, RODAS5 by default) from one output time to the next,
-calling an optional ``progress(t)`` every ``chunk`` outputs. A failing solver raises
+compiled Rosenbrock stepper (:mod:`shapeflow.numerics.rodas`, RODAS5 by default) for the rod model
+(:mod:`shapeflow.model.rod`) from one output time to the next, reporting to a tracker
+(:mod:`shapeflow.solve.tracking`: progress, checkpoints, stop requests). A failing solver raises
 :class:`SolverFailure`, which carries the trajectory computed so far.
 """
 
@@ -19,6 +20,7 @@ from shapeflow.model.coefficients import CoefficientTable, Profiles
 from shapeflow.model.dynamics import SHAPE_CHANNELS, node_velocities, rhs, shape_channel_weights, shape_channels_into
 from shapeflow.model.grid import Grid
 from shapeflow.model.params import ParameterError, Params
+from shapeflow.model.rod import rod
 from shapeflow.numerics import rodas
 from shapeflow.numerics.stepping import (
     FAILED,
@@ -29,6 +31,7 @@ from shapeflow.numerics.stepping import (
     StepRecord,
     Trajectory,
 )
+from shapeflow.solve.tracking import Tracker, tracker_of
 
 FIELD_NAMES = ("h1-1", "h2", "h3", "Pi1", "Pi2", "Pi3")
 
@@ -68,11 +71,9 @@ def _warm_up() -> None:
     stats = np.zeros(rodas.N_STATS, dtype=np.int64)
     for table in (CoefficientTable(coef), Profiles({"alpha": "1 + t"}).table(Params(), grid, 1.0, n_knots=3)):
         for p in (0, 1):
-            work = table.at(0.0)
             rodas.advance(
-                y.copy(), f.copy(), 0.0, 1e-6, 1e-5, work, table.rows, table.knots, table.poly, grid.dm, grid.dn,
-                1e-6, 1e-9, math.inf, 1e-14, 100, stats, np.zeros(2), *StepRecord(4).buffers(),
-                shape_channel_weights(grid), np.ones((p, y.size)), False, 0, *_method(rodas.RODAS4),
+                rod(table, grid, 0.0), y.copy(), f.copy(), 0.0, 1e-6, 1e-5, 1e-6, 1e-9, math.inf, 1e-14, 100, stats,
+                np.zeros(2), *StepRecord(4).buffers(), np.ones((p, y.size)), False, 0, *_method(rodas.RODAS4),
             )  # fmt: skip
 
 
@@ -137,25 +138,27 @@ def integrate(
     checkpoint: Callable[[Trajectory], None] | None = None,
     checkpoint_every: float | None = None,
     should_stop: Callable[[], str | None] | None = None,
+    tracker: Tracker | None = None,
 ) -> Trajectory:
     """Integrate from y0 at t_out[0] and return the states at all of ``t_out``.
 
     table: per-node, possibly time-dependent coefficients (default: uniform, from ``params``;
     see :mod:`shapeflow.model.coefficients`). resume: frames done (i_out, 6 (N-1)), the stepper
     state and the step record of an earlier partial run, continued exactly.
-    checkpoint(partial trajectory) is called at the first output at or after every multiple of
-    ``checkpoint_every`` [T]. should_stop() is polled after each output and, between outputs,
-    whenever ``POLL_S`` seconds of wall time have passed since the last poll (the stepper returns
-    to Python that often; progress(t) is then called too); a non-None reason stops the run,
-    which is returned as of its last output (exactly resumable). Raises
+    tracker: watches the run (:class:`shapeflow.solve.tracking.Tracker`: progress, checkpoints,
+    stop requests), polled after each output and, between outputs, whenever ``POLL_S`` seconds of
+    wall time have passed since the last poll (the stepper returns to Python that often); a stop
+    request stops the run, which is returned as of its last output (exactly resumable). The hooks
+    progress(t), checkpoint(partial trajectory) at the first output at or after every multiple of
+    ``checkpoint_every`` [T] and should_stop() -> reason or None are adapted to trackers
+    (:func:`shapeflow.solve.tracking.tracker_of`) and join ``tracker``. Raises
     :class:`SolverFailure` (carrying the partial trajectory) when the stepper fails, the state
     leaves the model's validity, or the run is stopped.
     """
     t_out = np.asarray(t_out, dtype=float)
     if t_out.ndim != 1 or t_out.size < 2 or np.any(np.diff(t_out) <= 0):
         raise ParameterError("output times must be a strictly increasing 1-D array of >= 2 values")
-    if checkpoint_every is not None and not (np.isfinite(checkpoint_every) and checkpoint_every > 0):
-        raise ParameterError(f"checkpoint_every={checkpoint_every} must be finite and > 0")
+    tracker = tracker_of(progress, checkpoint, checkpoint_every, should_stop, settings.chunk, tracker)
     table = CoefficientTable(params.coefficients(grid.n + 1)) if table is None else table
     Y = np.full((t_out.size, grid.n_unknowns), np.nan)
     if resume is None:
@@ -174,12 +177,12 @@ def integrate(
     tableau = rodas.METHODS[settings.method]
     method = _method(tableau)
     t = float(t_out[state.i_out - 1])
-    coef = table.at(t)  # working copy: the stepper rewrites its time-dependent rows
-    f = rhs(y, coef, grid.dm, grid.dn)
+    model = rod(table, grid, t)  # its coefficients: a working copy the stepper rewrites
+    f = rhs(y, model.coef, grid.dm, grid.dn)
     if resume is None:
-        record.append(t, *_record_entry(y, f, coef, grid))
-    next_checkpoint = None if checkpoint_every is None else (np.floor(t / checkpoint_every) + 1) * checkpoint_every
-    weights, no_tangent, pacer = shape_channel_weights(grid), np.empty((0, y.size)), _Pacer()
+        record.append(t, *_record_entry(y, f, model.coef, grid))
+    tracker.on_start(t)
+    no_tangent, pacer = np.empty((0, y.size)), _Pacer()
     last_poll = time.perf_counter()
 
     def partial(status: str, message: str) -> Trajectory:
@@ -188,9 +191,9 @@ def integrate(
 
     def step(limit: int) -> tuple[int, float, float]:
         return rodas.advance(
-            y, f, t, state.h, float(t_out[state.i_out]), coef, table.rows, table.knots, table.poly,
-            grid.dm, grid.dn, settings.rtol, settings.atol, settings.h_max, settings.h_min,
-            settings.max_steps, state.stats, state.ctrl, *record.buffers(), weights, no_tangent, False, limit, *method,
+            model, y, f, t, state.h, float(t_out[state.i_out]), settings.rtol, settings.atol, settings.h_max,
+            settings.h_min, settings.max_steps, state.stats, state.ctrl, *record.buffers(), no_tangent, False, limit,
+            *method,
         )  # fmt: skip
 
     while state.i_out < t_out.size:
@@ -203,9 +206,8 @@ def integrate(
             status, t, state.h = pacer.call(step, lambda: int(state.stats[rodas.S_STEPS]))
             if status == rodas.PAUSED and time.perf_counter() - last_poll >= POLL_S:
                 last_poll = time.perf_counter()
-                if progress is not None:
-                    progress(t)
-                reason = should_stop() if should_stop is not None else None
+                tracker.on_pause(t)
+                reason = tracker.should_stop()
                 if reason is not None:  # back to the last output, from where a resume continues exactly
                     state.wall_s += time.perf_counter() - start
                     state.h, state.ctrl, state.stats = at_output[0], at_output[1], at_output[2]
@@ -220,15 +222,11 @@ def integrate(
             raise SolverFailure(*_failure(partial, FAILED, f"solver stopped at t={t:.6g}: {invalid}"))
         Y[state.i_out] = y
         state.i_out += 1
-        if progress is not None and (state.i_out % settings.chunk == 0 or state.i_out == t_out.size):
-            progress(t)
-        reason = should_stop() if should_stop is not None else None
+        reason = tracker.should_stop()
         last_poll = time.perf_counter()
         if reason is not None and state.i_out < t_out.size:
             raise SolverFailure(*_failure(partial, INTERRUPTED, f"run interrupted at t={t:.6g} ({reason})"))
-        if next_checkpoint is not None and t >= next_checkpoint * (1 - 1e-12) and state.i_out < t_out.size:
-            checkpoint(partial(INTERRUPTED, f"checkpoint at t={t:.6g}; resume to continue"))
-            next_checkpoint = (np.floor(t / checkpoint_every * (1 + 1e-12)) + 1) * checkpoint_every
+        tracker.on_output(t, state.i_out, t_out.size, partial)
     return Trajectory(t_out.copy(), Y, t_out, state, _stats(state, t, tableau), record=record)
 
 
@@ -256,14 +254,13 @@ def tangent_flow(
     _warm_up()
     tableau = rodas.METHODS[settings.method]
     t, state = float(times[0]), StepperState(h=float(settings.h0))
-    coef = table.at(t)
-    f = rhs(y, coef, grid.dm, grid.dn)
+    model = rod(table, grid, t, channels=False)
+    f = rhs(y, model.coef, grid.dm, grid.dn)
     no_record = StepRecord(0).buffers()
     for k in range(1, times.size):
         status, t, state.h = rodas.advance(
-            y, f, t, state.h, float(times[k]), coef, table.rows, table.knots, table.poly, grid.dm, grid.dn,
-            settings.rtol, settings.atol, settings.h_max, settings.h_min, settings.max_steps, state.stats,
-            state.ctrl, *no_record, np.empty((0, y.size // 6)), W, tangent_error, 0, *_method(tableau),
+            model, y, f, t, state.h, float(times[k]), settings.rtol, settings.atol, settings.h_max, settings.h_min,
+            settings.max_steps, state.stats, state.ctrl, *no_record, W, tangent_error, 0, *_method(tableau),
         )  # fmt: skip
         if status != rodas.OK:
             message = _diagnosis(status, t, state.h, y, f, grid)

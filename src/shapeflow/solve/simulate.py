@@ -34,6 +34,7 @@ from shapeflow.numerics.stepping import (
 )
 from shapeflow.solve.brownian import thermal_dataset
 from shapeflow.solve.integrate import integrate
+from shapeflow.solve.tracking import Tracker, tracker_of
 
 
 def initial_state(
@@ -80,6 +81,7 @@ def simulate(
     checkpoint_every: float | None = None,
     should_stop: Callable[[], str | None] | None = None,
     profiles: Profiles | Mapping[str, Spec] | None = None,
+    tracker: Tracker | None = None,
 ) -> xr.Dataset:
     """Integrate the shape-space system from t = 0 to ``t_end`` [T] and return the trajectory.
 
@@ -97,7 +99,9 @@ def simulate(
     ``checkpoint_every`` [T] of simulated time; should_stop() -> reason or None is polled during
     the run; profiles: coefficients that vary along the rod or in time,
     {field: number | (N+1,) array | f(u [L], t [T]) | expression} (see
-    :mod:`shapeflow.model.coefficients`), overriding the same fields of ``params``.
+    :mod:`shapeflow.model.coefficients`), overriding the same fields of ``params``;
+    tracker: a :class:`~shapeflow.solve.tracking.Tracker` watching the run (the hooks above are
+    adapted to trackers and join it).
 
     With ``params.temperature`` > 0 the thermal model runs instead, its noise seeded by ``seed``
     (:func:`shapeflow.solve.brownian.thermal_dataset`; uniform coefficients, no checkpoints).
@@ -118,7 +122,7 @@ def simulate(
         if profiles.specs:
             raise ParameterError("profiles with temperature > 0: the thermal model takes uniform coefficients only")
         return thermal_dataset(params, grid, t_out, y, seed, settings, progress)
-    return _run(params, grid, settings, profiles, t_out, y, None, progress, checkpoint, checkpoint_every, should_stop)
+    return _run(params, grid, settings, profiles, t_out, y, None, progress, checkpoint, checkpoint_every, should_stop, tracker)
 
 
 def resume(
@@ -127,6 +131,7 @@ def resume(
     checkpoint: Callable[[xr.Dataset], None] | None = None,
     checkpoint_every: float | None = None,
     should_stop: Callable[[], str | None] | None = None,
+    tracker: Tracker | None = None,
 ) -> xr.Dataset:
     """Continue an interrupted run (a Dataset with status "interrupted") to its t_end, exactly
     as if it had not stopped: same parameters, schedule and stepper state."""
@@ -142,7 +147,7 @@ def resume(
     if done.shape[0] != stepper.i_out or not np.array_equal(ds["t"].values, t_out[: stepper.i_out]):
         raise ParameterError("the run file's frames do not match its stored schedule; it cannot be resumed")
     resume_from = (done, stepper, _record_of(ds))
-    return _run(params, grid, settings, profiles, t_out, None, resume_from, progress, checkpoint, checkpoint_every, should_stop)
+    return _run(params, grid, settings, profiles, t_out, None, resume_from, progress, checkpoint, checkpoint_every, should_stop, tracker)
 
 
 def _with_channels(ds: xr.Dataset, record: StepRecord | None) -> xr.Dataset:
@@ -165,21 +170,19 @@ def _record_of(ds: xr.Dataset) -> StepRecord:
     return StepRecord(t=record.t, V=record.V, G=G)
 
 
-def _run(params, grid, settings, profiles, t_out, y, resume_from, progress, checkpoint, checkpoint_every, should_stop) -> xr.Dataset:
+def _run(params, grid, settings, profiles, t_out, y, resume_from, progress, checkpoint, checkpoint_every, should_stop, tracker) -> xr.Dataset:
     def dataset(traj: Trajectory) -> xr.Dataset:
         return _with_channels(to_dataset(traj, params, grid, settings, profiles), traj.record)
 
     def save_partial(partial: Trajectory) -> None:
         checkpoint(dataset(partial))
 
+    save = save_partial if checkpoint is not None else None
+    tracker = tracker_of(progress, save, checkpoint_every, should_stop, settings.chunk, tracker)
     try:
         traj: Trajectory = integrate(
-            params, grid, y, t_out, settings, progress,
-            table=profiles.table(params, grid, float(t_out[-1])),
-            resume=resume_from,
-            checkpoint=save_partial if checkpoint is not None else None,
-            checkpoint_every=checkpoint_every,
-            should_stop=should_stop,
+            params, grid, y, t_out, settings, table=profiles.table(params, grid, float(t_out[-1])),
+            resume=resume_from, tracker=tracker,
         )  # fmt: skip
     except SolverFailure as failure:
         failure.dataset = dataset(failure.trajectory)

@@ -1,0 +1,161 @@
+"""The active rod as a model for the compiled steppers (:mod:`shapeflow.model.interface`).
+
+:class:`Rod` packs what the rod's compiled functions need into one tuple of arrays: the
+coefficient table (constant or interpolated in time), the grid spacings, the shape-channel
+weights and the workspaces. The functions are those of :mod:`shapeflow.model.dynamics`; the
+per-step record is (v, Omega) at u = 0, extrapolated from the two first midpoints, and the
+shape channels with their rates.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from shapeflow.model import interface
+from shapeflow.model.coefficients import CoefficientTable
+from shapeflow.model.dynamics import jacobian_into, rhs_into, shape_channel_weights, shape_channels_into
+from shapeflow.model.grid import Grid
+
+#: Imaginary step of the complex-step Jacobian-vector product (exact to round-off for any tiny step).
+STEP = 1e-30
+
+
+class Rod(NamedTuple):
+    """The rod model: coef (10, N+1) the coefficients now (rewritten by ``set_time`` when the
+    table is time-dependent), rows/knots/poly their time dependence
+    (:class:`~shapeflow.model.coefficients.CoefficientTable`), dm (N,), dn (N-1,) the grid
+    spacings [L], chan_w (8, N-1) the shape-channel weights (0 rows: no channels recorded), then
+    workspaces. The state is N-1 blocks (w, Pi) of 6."""
+
+    coef: np.ndarray
+    rows: np.ndarray
+    knots: np.ndarray
+    poly: np.ndarray
+    dm: np.ndarray
+    dn: np.ndarray
+    chan_w: np.ndarray
+    V: np.ndarray  # (N, 6) midpoint velocities of the last rhs evaluation
+    B: np.ndarray  # (N, 2, 6, 6) Jacobian workspace
+    Vc: np.ndarray  # (N, 6) complex
+    yc: np.ndarray  # (n,) complex
+    fc: np.ndarray  # (n,) complex
+    Tl: np.ndarray  # (N-1, 6, 6) x 3: Jacobian workspace of J'(y)[w]
+    Td: np.ndarray
+    Tu: np.ndarray
+    ys: np.ndarray  # (n,)
+
+    BLOCK = 6
+
+    @property
+    def n_blocks(self) -> int:
+        return self.dn.shape[0]
+
+
+def rod(table: CoefficientTable, grid: Grid, t: float, channels: bool = True) -> Rod:
+    """The rod model of ``grid`` with coefficients ``table`` set to time t [T]; ``channels``:
+    record the shape channels after every step."""
+    n, nb = grid.n, grid.n - 1
+    chan_w = shape_channel_weights(grid) if channels else np.empty((0, nb))
+    return Rod(
+        table.at(t), table.rows, table.knots, table.poly, grid.dm, grid.dn, chan_w,
+        np.empty((n, 6)), np.zeros((n, 2, 6, 6)), np.empty((n, 6), dtype=np.complex128),
+        np.empty(6 * nb, dtype=np.complex128), np.empty(6 * nb, dtype=np.complex128),
+        np.empty((nb, 6, 6)), np.empty((nb, 6, 6)), np.empty((nb, 6, 6)), np.empty(6 * nb),
+    )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def coef_at(t, coef, rows, knots, poly):
+    """Overwrite the time-dependent rows of coef (10, N+1) with their values at t (see
+    :class:`shapeflow.model.coefficients.CoefficientTable`); no-op when rows is empty."""
+    if rows.shape[0] == 0:
+        return
+    m = knots.shape[0]
+    lo, hi = 0, m - 1
+    while hi - lo > 1:  # bisection for knots[lo] <= t < knots[hi]
+        mid = (lo + hi) // 2
+        if knots[mid] <= t:
+            lo = mid
+        else:
+            hi = mid
+    s = t - knots[lo]
+    for r in range(rows.shape[0]):
+        row = rows[r]
+        for j in range(coef.shape[1]):
+            coef[row, j] = ((poly[lo, 0, r, j] * s + poly[lo, 1, r, j]) * s + poly[lo, 2, r, j]) * s + poly[lo, 3, r, j]
+
+
+@njit(cache=True, error_model="numpy")
+def set_time(m, t):
+    coef_at(t, m.coef, m.rows, m.knots, m.poly)
+
+
+@njit(cache=True, error_model="numpy")
+def time_step(m):
+    """A 1e-4 of the knot spacing [T] (0: autonomous)."""
+    return 1e-4 * (m.knots[1] - m.knots[0]) if m.rows.shape[0] > 0 else 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def rhs(m, y, out):
+    rhs_into(y, m.coef, m.dm, m.dn, m.V, out)
+
+
+@njit(cache=True, error_model="numpy")
+def jacobian(m, y, lower, diag, upper):
+    jacobian_into(y, m.coef, m.dm, m.dn, m.V, m.B, lower, diag, upper)
+
+
+@njit(cache=True, error_model="numpy")
+def jvp(m, y, w, out):
+    """out = J(y) w by a complex step through the compiled right-hand side."""
+    yc, fc = m.yc, m.fc
+    for j in range(y.shape[0]):
+        yc[j] = complex(y[j], STEP * w[j])
+    rhs_into(yc, m.coef, m.dm, m.dn, m.Vc, fc)
+    for j in range(y.shape[0]):
+        out[j] = fc[j].imag / STEP
+
+
+@njit(cache=True, error_model="numpy")
+def jacobian_derivative(m, y, w, Hl, Hd, Hu):
+    """H = J'(y)[w] = (J(y + e w) - J(y - e w)) / (2 e): exact for any e, J being quadratic in y
+    (the right-hand side is a cubic polynomial)."""
+    ys = m.ys
+    wmax = np.max(np.abs(w))
+    e = max(1.0, np.max(np.abs(y))) / wmax if wmax > 0 else 1.0
+    for j in range(y.shape[0]):
+        ys[j] = y[j] + e * w[j]
+    jacobian_into(ys, m.coef, m.dm, m.dn, m.V, m.B, Hl, Hd, Hu)
+    for j in range(y.shape[0]):
+        ys[j] = y[j] - e * w[j]
+    jacobian_into(ys, m.coef, m.dm, m.dn, m.V, m.B, m.Tl, m.Td, m.Tu)
+    s = 0.5 / e
+    Hl -= m.Tl
+    Hd -= m.Td
+    Hu -= m.Tu
+    Hl *= s
+    Hd *= s
+    Hu *= s
+
+
+@njit(cache=True, error_model="numpy")
+def record(m, y, f, rec, q):
+    """rec = (V (M, 6), G (M, 2K)): (v, Omega) at u = 0 (from the midpoint velocities V of the
+    rhs evaluation of f) and the shape channels with rates."""
+    rec_v, rec_g = rec
+    dm, V = m.dm, m.V
+    c_base = 0.5 * dm[0] / (0.5 * (dm[0] + dm[1]))  # linear extrapolation of midpoints 0, 1 to u = 0
+    for r in range(6):
+        rec_v[q, r] = V[0, r] - c_base * (V[1, r] - V[0, r])
+    if m.chan_w.shape[0] > 0:
+        shape_channels_into(y, f, m.chan_w, rec_g[q])
+
+
+interface.implement(
+    Rod, set_time=set_time, time_step=time_step, rhs=rhs, jacobian=jacobian, jvp=jvp,
+    jacobian_derivative=jacobian_derivative, record=record,
+)  # fmt: skip
