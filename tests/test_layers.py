@@ -46,3 +46,11 @@ def test_no_import_circles():
                 circles.append((importer, imported))
     # the package root re-exports the public API and is imported by nothing inside it
     assert circles == []
+
+
+def test_the_steppers_know_nothing_of_rods():
+    """numerics/rodas.py and linalg.py import no model module but the model interface."""
+    graph = grimp.build_graph("shapeflow")
+    for module in ("shapeflow.numerics.rodas", "shapeflow.numerics.linalg"):
+        model_imports = {m for m in graph.find_modules_directly_imported_by(module) if m.startswith("shapeflow.model")}
+        assert model_imports <= {"shapeflow.model.interface"}, (module, model_imports)

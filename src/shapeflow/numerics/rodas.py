@@ -1,21 +1,23 @@
-"""Stiffly accurate, L-stable Rosenbrock methods (RODAS4 and RODAS5), compiled.
+"""Stiffly accurate, L-stable Rosenbrock methods (RODAS4 and RODAS5), compiled, for any model.
 
 Hairer & Wanner, *Solving ODEs II* (1996), Sec. IV.7, in the transformed form where each
 stage solves (I / (gamma h) - J) k_i = ... (:class:`Tableau`). RODAS5 (Di Marzo 1993,
 order 5(4), eight stages) is the default: at rtol = 1e-6 on the paper's runs it takes about
 half the steps of RODAS4 (order 4(3), six stages) for a third more work per step (see
-``benchmarks/bench_solver.py``). The Jacobian J (exact, analytic:
-:func:`shapeflow.model.dynamics.jacobian_blocks`) is block-tridiagonal, so each step costs one
-Jacobian, one block LU and, per stage, one right-hand side and one block solve. The last
-stage is the embedded error estimate; step sizes follow the standard controller with
-Gustafsson's predictive correction. Every output time is a step end (no interpolation:
-the stiff strain fields would amplify interpolation errors into the velocities).
+``benchmarks/bench_solver.py``). The model (:mod:`shapeflow.model.interface`; the rod:
+:mod:`shapeflow.model.rod`) supplies the right-hand side and its block-tridiagonal Jacobian,
+so each step costs one Jacobian, one block LU and, per stage, one right-hand side and one block
+solve. The last stage is the embedded error estimate; step sizes follow the standard
+controller with Gustafsson's predictive correction. Every output time is a step end (no
+interpolation: the stiff strain fields would amplify interpolation errors into the velocities).
+The step is three functions: the linearisation (:func:`_linearise`), the stage loop
+(:func:`_stages`) and the controller (:func:`_factor`, :func:`_accepted_factor`).
 
-The same step optionally records the base velocities and a few shape channels after every
-accepted step, advances tangent vectors of the variational equation w' = J(y) w with the
-trajectory (the augmented Jacobian [[J, 0], [J'(y)[w], J]] reuses the one factorisation; see
-:func:`advance`), and returns to the caller after a given number of steps so that it can poll
-for signals; none of these changes the trajectory.
+The same step optionally writes the model's record after every accepted step, advances
+tangent vectors of the variational equation w' = J(y) w with the trajectory (the augmented
+Jacobian [[J, 0], [J'(y)[w], J]] reuses the one factorisation; see :func:`advance`), and
+returns to the caller after a given number of steps so that it can poll for signals; none of
+these changes the trajectory.
 """
 
 from __future__ import annotations

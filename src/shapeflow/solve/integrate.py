@@ -222,11 +222,11 @@ def integrate(
             raise SolverFailure(*_failure(partial, FAILED, f"solver stopped at t={t:.6g}: {invalid}"))
         Y[state.i_out] = y
         state.i_out += 1
+        tracker.on_output(t, state.i_out, t_out.size, partial)
         reason = tracker.should_stop()
         last_poll = time.perf_counter()
         if reason is not None and state.i_out < t_out.size:
             raise SolverFailure(*_failure(partial, INTERRUPTED, f"run interrupted at t={t:.6g} ({reason})"))
-        tracker.on_output(t, state.i_out, t_out.size, partial)
     return Trajectory(t_out.copy(), Y, t_out, state, _stats(state, t, tableau), record=record)
 
 

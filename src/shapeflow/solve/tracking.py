@@ -24,7 +24,7 @@ class Tracker:
     outputs (about every ``integrate.POLL_S`` seconds of wall time), at t. on_output(t, i_out,
     n_out, partial): output frame i_out of n_out is done at t (frames 0 .. i_out - 1 exist);
     ``partial`` makes the trajectory so far. should_stop() -> reason or None: polled after each
-    output and each pause; a reason stops the run at its last output (exactly resumable).
+    on_output and each on_pause; a reason stops the run at its last output (exactly resumable).
     """
 
     def on_start(self, t: float) -> None:
