@@ -47,12 +47,12 @@ from shapeflow.model.dynamics import node_velocities
 from shapeflow.model.grid import Grid
 from shapeflow.model.initial import unpack
 from shapeflow.model.params import COEF_ROWS, ParameterError, Params
+from shapeflow.model.rod import StepRecord
 from shapeflow.numerics.stepping import (
     COMPLETE,
     INTERRUPTED,
     SolverSettings,
     StepperState,
-    StepRecord,
     Trajectory,
     output_times,
 )

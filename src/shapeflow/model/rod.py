@@ -4,7 +4,7 @@
 coefficient table (constant or interpolated in time), the grid spacings, the shape-channel
 weights and the workspaces. The functions are those of :mod:`shapeflow.model.dynamics`; the
 per-step record is (v, Omega) at u = 0, extrapolated from the two first midpoints, and the
-shape channels with their rates.
+shape channels with their rates (:class:`StepRecord`, grown by the caller).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from numba import njit
 
 from shapeflow.model import interface
 from shapeflow.model.coefficients import CoefficientTable
-from shapeflow.model.dynamics import jacobian_into, rhs_into, shape_channel_weights, shape_channels_into
+from shapeflow.model.dynamics import SHAPE_CHANNELS, jacobian_into, rhs_into, shape_channel_weights, shape_channels_into
 from shapeflow.model.grid import Grid
 
 #: Imaginary step of the complex-step Jacobian-vector product (exact to round-off for any tiny step).
@@ -65,6 +65,69 @@ def rod(table: CoefficientTable, grid: Grid, t: float, channels: bool = True) ->
         np.empty(6 * nb, dtype=np.complex128), np.empty(6 * nb, dtype=np.complex128),
         np.empty((nb, 6, 6)), np.empty((nb, 6, 6)), np.empty((nb, 6, 6)), np.empty(6 * nb),
     )  # fmt: skip
+
+
+class StepRecord:
+    """The solver's own record after every accepted step (exact, not interpolated): t, (v, Omega)
+    at u = 0 for reconstructing the rigid motion between saved frames, and the shape channels
+    with their rates (:data:`shapeflow.model.dynamics.SHAPE_CHANNELS`) for observables independent of
+    the output schedule. Grows as needed; ``t`` (k,), ``V`` (k, 6), ``G`` (k, 2K) are the
+    entries so far (G is NaN for steps taken by a version without the channels)."""
+
+    def __init__(
+        self, capacity: int = 4096, t: np.ndarray | None = None, V: np.ndarray | None = None, G: np.ndarray | None = None
+    ):
+        k = 0 if t is None else len(t)
+        self._t = np.empty(max(capacity, 2 * k))
+        self._V = np.empty((self._t.size, 6))
+        self._G = np.full((self._t.size, 2 * len(SHAPE_CHANNELS)), np.nan)
+        self._n = np.array([k], dtype=np.int64)
+        if k:
+            self._t[:k], self._V[:k] = t, V
+            if G is not None:
+                self._G[:k] = G
+
+    def append(self, t: float, V: np.ndarray, G: np.ndarray) -> None:
+        if self.full:
+            self.grow()
+        self._t[self._n[0]], self._V[self._n[0]], self._G[self._n[0]] = t, V, G
+        self._n[0] += 1
+
+    def grow(self) -> None:
+        k = int(self._n[0])
+        t, V, G = self._t[:k], self._V[:k], self._G[:k]
+        self._t = np.empty(2 * self._t.size)
+        self._V = np.empty((self._t.size, 6))
+        self._G = np.empty((self._t.size, G.shape[1]))
+        self._t[:k], self._V[:k], self._G[:k] = t, V, G
+
+    def truncate(self, k: int) -> None:
+        """Forget the entries after the first k."""
+        self._n[0] = min(k, int(self._n[0]))
+
+    def __len__(self) -> int:
+        return int(self._n[0])
+
+    @property
+    def full(self) -> bool:
+        return int(self._n[0]) == self._t.size
+
+    def buffers(self) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+        """(rec_t, rec_n, (V, G)) for :func:`shapeflow.numerics.rodas.advance` (the last: ``rec`` of
+        :func:`record`)."""
+        return self._t, self._n, (self._V, self._G)
+
+    @property
+    def t(self) -> np.ndarray:
+        return self._t[: self._n[0]].copy()
+
+    @property
+    def V(self) -> np.ndarray:
+        return self._V[: self._n[0]].copy()
+
+    @property
+    def G(self) -> np.ndarray:
+        return self._G[: self._n[0]].copy()
 
 
 @njit(cache=True, error_model="numpy")

@@ -1,5 +1,6 @@
-"""Solver settings and the data a stepping run produces: state to resume from, step record,
-trajectory, failures, output schedule. Plain data; the integration loop is
+"""Solver settings and the data a stepping run produces: state to resume from, trajectory
+(with the model's step record, :class:`shapeflow.model.rod.StepRecord` for the rod), failures,
+output schedule. Plain data; the integration loop is
 :mod:`shapeflow.solve.integrate`."""
 
 from __future__ import annotations
@@ -9,7 +10,6 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from shapeflow.model.dynamics import SHAPE_CHANNELS
 from shapeflow.model.params import ParameterError
 from shapeflow.numerics import rodas
 
@@ -97,69 +97,6 @@ class StepperState:
         return cls(int(d["i_out"]), float(d["h"]), np.array(d["ctrl"], float), np.array(d["stats"], np.int64), float(d["wall_s"]))
 
 
-class StepRecord:
-    """The solver's own record after every accepted step (exact, not interpolated): t, (v, Omega)
-    at u = 0 for reconstructing the rigid motion between saved frames, and the shape channels
-    with their rates (:data:`shapeflow.model.dynamics.SHAPE_CHANNELS`) for observables independent of
-    the output schedule. Grows as needed; ``t`` (k,), ``V`` (k, 6), ``G`` (k, 2K) are the
-    entries so far (G is NaN for steps taken by a version without the channels)."""
-
-    def __init__(
-        self, capacity: int = 4096, t: np.ndarray | None = None, V: np.ndarray | None = None, G: np.ndarray | None = None
-    ):
-        k = 0 if t is None else len(t)
-        self._t = np.empty(max(capacity, 2 * k))
-        self._V = np.empty((self._t.size, 6))
-        self._G = np.full((self._t.size, 2 * len(SHAPE_CHANNELS)), np.nan)
-        self._n = np.array([k], dtype=np.int64)
-        if k:
-            self._t[:k], self._V[:k] = t, V
-            if G is not None:
-                self._G[:k] = G
-
-    def append(self, t: float, V: np.ndarray, G: np.ndarray) -> None:
-        if self.full:
-            self.grow()
-        self._t[self._n[0]], self._V[self._n[0]], self._G[self._n[0]] = t, V, G
-        self._n[0] += 1
-
-    def grow(self) -> None:
-        k = int(self._n[0])
-        t, V, G = self._t[:k], self._V[:k], self._G[:k]
-        self._t = np.empty(2 * self._t.size)
-        self._V = np.empty((self._t.size, 6))
-        self._G = np.empty((self._t.size, G.shape[1]))
-        self._t[:k], self._V[:k], self._G[:k] = t, V, G
-
-    def truncate(self, k: int) -> None:
-        """Forget the entries after the first k."""
-        self._n[0] = min(k, int(self._n[0]))
-
-    def __len__(self) -> int:
-        return int(self._n[0])
-
-    @property
-    def full(self) -> bool:
-        return int(self._n[0]) == self._t.size
-
-    def buffers(self) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
-        """(rec_t, rec_n, (V, G)) for :func:`shapeflow.numerics.rodas.advance` (the last: the rod's
-        record, :func:`shapeflow.model.rod.record`)."""
-        return self._t, self._n, (self._V, self._G)
-
-    @property
-    def t(self) -> np.ndarray:
-        return self._t[: self._n[0]].copy()
-
-    @property
-    def V(self) -> np.ndarray:
-        return self._V[: self._n[0]].copy()
-
-    @property
-    def G(self) -> np.ndarray:
-        return self._G[: self._n[0]].copy()
-
-
 #: Run status values: finished, stopped by the solver, stopped by a signal or a caller.
 COMPLETE, FAILED, INTERRUPTED = "complete", "failed", "interrupted"
 
@@ -179,7 +116,7 @@ class Trajectory:
     stats: dict[str, object] = field(default_factory=dict)
     status: str = COMPLETE
     message: str = "ok"
-    record: "StepRecord | None" = None
+    record: "StepRecord | None" = None  # shapeflow.model.rod.StepRecord
 
     @property
     def complete(self) -> bool:

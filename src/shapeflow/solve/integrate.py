@@ -20,7 +20,7 @@ from shapeflow.model.coefficients import CoefficientTable, Profiles
 from shapeflow.model.dynamics import SHAPE_CHANNELS, node_velocities, rhs, shape_channel_weights, shape_channels_into
 from shapeflow.model.grid import Grid
 from shapeflow.model.params import ParameterError, Params
-from shapeflow.model.rod import rod
+from shapeflow.model.rod import StepRecord, rod
 from shapeflow.numerics import rodas
 from shapeflow.numerics.stepping import (
     FAILED,
@@ -28,7 +28,6 @@ from shapeflow.numerics.stepping import (
     SolverFailure,
     SolverSettings,
     StepperState,
-    StepRecord,
     Trajectory,
 )
 from shapeflow.solve.tracking import Tracker, tracker_of

@@ -23,12 +23,12 @@ from shapeflow.model.dynamics import SHAPE_CHANNELS
 from shapeflow.model.grid import Grid
 from shapeflow.model.initial import pack
 from shapeflow.model.params import ParameterError, Params
+from shapeflow.model.rod import StepRecord
 from shapeflow.numerics.stepping import (
     INTERRUPTED,
     SolverFailure,
     SolverSettings,
     StepperState,
-    StepRecord,
     Trajectory,
     output_times,
 )
