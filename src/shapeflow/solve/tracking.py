@@ -13,18 +13,15 @@ import numpy as np
 from shapeflow.model.params import ParameterError
 from shapeflow.numerics.stepping import INTERRUPTED, Trajectory
 
-#: partial(status, message): the trajectory up to the last output, with that status and message.
-Partial = Callable[[str, str], Trajectory]
-
-
 class Tracker:
     """Watches a run; every method does nothing unless overridden.
 
     on_start(t): the run starts (or resumes) at t [T]. on_pause(t): the stepper returned between
     outputs (about every ``integrate.POLL_S`` seconds of wall time), at t. on_output(t, i_out,
     n_out, partial): output frame i_out of n_out is done at t (frames 0 .. i_out - 1 exist);
-    ``partial`` makes the trajectory so far. should_stop() -> reason or None: polled after each
-    on_output and each on_pause; a reason stops the run at its last output (exactly resumable).
+    partial(status, message) makes the trajectory so far, with that status and message.
+    should_stop() -> reason or None: polled after each on_output and each on_pause; a reason
+    stops the run at its last output (exactly resumable).
     """
 
     def on_start(self, t: float) -> None:
@@ -33,7 +30,7 @@ class Tracker:
     def on_pause(self, t: float) -> None:
         pass
 
-    def on_output(self, t: float, i_out: int, n_out: int, partial: Partial) -> None:
+    def on_output(self, t: float, i_out: int, n_out: int, partial: Callable[[str, str], Trajectory]) -> None:
         pass
 
     def should_stop(self) -> str | None:
@@ -54,7 +51,7 @@ class Trackers(Tracker):
         for tracker in self.trackers:
             tracker.on_pause(t)
 
-    def on_output(self, t: float, i_out: int, n_out: int, partial: Partial) -> None:
+    def on_output(self, t: float, i_out: int, n_out: int, partial: Callable[[str, str], Trajectory]) -> None:
         for tracker in self.trackers:
             tracker.on_output(t, i_out, n_out, partial)
 
@@ -72,7 +69,7 @@ class Progress(Tracker):
     def on_pause(self, t: float) -> None:
         self.progress(t)
 
-    def on_output(self, t: float, i_out: int, n_out: int, partial: Partial) -> None:
+    def on_output(self, t: float, i_out: int, n_out: int, partial: Callable[[str, str], Trajectory]) -> None:
         if i_out % self.chunk == 0 or i_out == n_out:
             self.progress(t)
 
@@ -89,7 +86,7 @@ class Checkpoints(Tracker):
     def on_start(self, t: float) -> None:
         self.next = (np.floor(t / self.every) + 1) * self.every
 
-    def on_output(self, t: float, i_out: int, n_out: int, partial: Partial) -> None:
+    def on_output(self, t: float, i_out: int, n_out: int, partial: Callable[[str, str], Trajectory]) -> None:
         if t >= self.next * (1 - 1e-12) and i_out < n_out:
             self.save(partial(INTERRUPTED, f"checkpoint at t={t:.6g}; resume to continue"))
             self.next = (np.floor(t / self.every * (1 + 1e-12)) + 1) * self.every
