@@ -27,6 +27,7 @@ changing a model function, clear the ``__pycache__`` folders of :mod:`shapeflow.
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 
 from numba import types
@@ -68,11 +69,18 @@ FUNCTIONS: dict[str, Callable] = {
 
 
 def _bind(stub: Callable, model_class: type, compiled: Callable) -> None:
-    @overload(stub)
-    def _typer(m, *args):
-        if isinstance(m, types.BaseNamedTuple) and m.instance_class is model_class:
-            return lambda m, *args: compiled(m, *args)
-        return None
+    """Register ``compiled`` as the overload of ``stub`` for ``model_class``, inlined into the
+    caller (the model tuple is then not passed as arguments at every call). numba needs the
+    typing and implementing functions with the stub's own argument list, hence the generated code."""
+    names = ", ".join(inspect.signature(stub).parameters)
+    scope = {"compiled": compiled, "types": types, "model_class": model_class}
+    exec(  # noqa: S102 - fixed template, names from the stub's signature
+        f"def typer({names}):\n"
+        f"    if isinstance(m, types.BaseNamedTuple) and m.instance_class is model_class:\n"
+        f"        return lambda {names}: compiled({names})\n",
+        scope,
+    )
+    overload(stub, inline="always")(scope["typer"])
 
 
 def implement(model_class: type, **compiled: Callable) -> type:

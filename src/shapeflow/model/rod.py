@@ -151,28 +151,28 @@ def coef_at(t, coef, rows, knots, poly):
             coef[row, j] = ((poly[lo, 0, r, j] * s + poly[lo, 1, r, j]) * s + poly[lo, 2, r, j]) * s + poly[lo, 3, r, j]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def set_time(m, t):
     coef_at(t, m.coef, m.rows, m.knots, m.poly)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def time_step(m):
     """A 1e-4 of the knot spacing [T] (0: autonomous)."""
     return 1e-4 * (m.knots[1] - m.knots[0]) if m.rows.shape[0] > 0 else 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def rhs(m, y, out):
     rhs_into(y, m.coef, m.dm, m.dn, m.V, out)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def jacobian(m, y, lower, diag, upper):
     jacobian_into(y, m.coef, m.dm, m.dn, m.V, m.B, lower, diag, upper)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def jvp(m, y, w, out):
     """out = J(y) w by a complex step through the compiled right-hand side."""
     yc, fc = m.yc, m.fc
@@ -183,7 +183,7 @@ def jvp(m, y, w, out):
         out[j] = fc[j].imag / STEP
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def jacobian_derivative(m, y, w, Hl, Hd, Hu):
     """H = J'(y)[w] = (J(y + e w) - J(y - e w)) / (2 e): exact for any e, J being quadratic in y
     (the right-hand side is a cubic polynomial)."""
@@ -205,7 +205,7 @@ def jacobian_derivative(m, y, w, Hl, Hd, Hu):
     Hu *= s
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def record(m, y, f, rec, q):
     """rec = (V (M, 6), G (M, 2K)): (v, Omega) at u = 0 (from the midpoint velocities V of the
     rhs evaluation of f) and the shape channels with rates."""
