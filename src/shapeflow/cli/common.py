@@ -95,7 +95,7 @@ def check_output_folder(path: Path, option: str = "--out") -> Path:
 OVERWRITE_HELP = "Replace an existing output file (without it an existing file is refused)."
 
 
-#: Sign conventions of the activities (DESIGN section 1): either sign is physical.
+#: Sign conventions of the activities (docs/theory.md, "The model"): either sign is physical.
 SIGNS = {
     "alpha": "f = e1 x (alpha Pi + ...); negative values are physical (the opposite force) and accepted",
     "beta": "m = ... + beta e1 x (Pi x e1); negative values are physical (the opposite polarity) and accepted",

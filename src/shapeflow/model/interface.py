@@ -1,4 +1,4 @@
-"""What a model supplies to the compiled steppers (docs/adding-a-model.md).
+"""What a model supplies to the compiled steppers (docs/howto/adding-a-model.md).
 
 A model is a ``NamedTuple`` class whose instance holds everything its compiled functions need
 (parameters, grids, workspaces) as arrays: one argument, so that the steppers of
