@@ -10,8 +10,8 @@ so each step costs one Jacobian, one block LU and, per stage, one right-hand sid
 solve. The last stage is the embedded error estimate; step sizes follow the standard
 controller with Gustafsson's predictive correction. Every output time is a step end (no
 interpolation: the stiff strain fields would amplify interpolation errors into the velocities).
-The step is three functions: the linearisation (:func:`_linearise`), the stage loop
-(:func:`_stages`) and the controller (:func:`_factor`, :func:`_accepted_factor`).
+The step is three functions: the linearisation (``_linearise``), the stage loop
+(``_stages``) and the controller (``_factor``, ``_accepted_factor``).
 
 The same step optionally writes the model's record after every accepted step, advances
 tangent vectors of the variational equation w' = J(y) w with the trajectory (the augmented
