@@ -318,6 +318,25 @@ def test_cli_refuses_bad_input_and_reports_failures(cli, tmp_path):
     assert no_store.exit_code == 2
 
 
+def test_cli_sweep_takes_other_parameters_as_axes_and_reads_records_without_seeds(cli, tmp_path):
+    runner = CliRunner()
+    store = tmp_path / "sweep.zarr"
+    args = ["sweep", "--alpha", "50", "--param", "gR=1e-4:2e-4:2", "--seeds", "3", *FAST_ARGS, "--store", str(store)]
+    done = runner.invoke(cli, [*args, "--workers", "0", "--quiet", "--json"])
+    assert done.exit_code == 0, done.output
+    assert json.loads(done.stdout)["report"]["computed"] == 2  # deterministic points: one record whatever --seeds
+    view = xr.open_zarr(store).load()
+    assert sorted(view["gR"].values) == [1e-4, 2e-4] and list(view["n_seeds"].values) == [1, 1]
+    np.testing.assert_array_equal(view["speed_mean"].values, view["speed"].values)
+    assert np.isnan(view["speed_sem"].values).all()  # one record: no standard error
+    # a record written before seeds existed (no "seed" entry) is read as seed 0
+    path = next((store / sw.POINTS).glob("*.json"))
+    record = json.loads(path.read_text())
+    del record["seed"]
+    path.write_text(json.dumps(record))
+    assert list(sw.SweepStore.open(store).view()["seed"].values) == [0, 0]
+
+
 # ----------------------------------------------------------------------------
 # A real Dask cluster on 127.0.0.1 (slow)
 # ----------------------------------------------------------------------------

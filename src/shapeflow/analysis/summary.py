@@ -10,6 +10,7 @@ import xarray as xr
 from shapeflow.analysis.observables import kappa_rate, window
 from shapeflow.io.runfile import grid_of
 from shapeflow.model.grid import mean_speed
+from shapeflow.model.params import ACTIVITIES, ParameterError
 
 
 #: Units of the summary's keys (lengths in L, times in T = gT L^4 / kR_perp); absent: dimensionless.
@@ -18,6 +19,7 @@ UNITS = {
     "dkappa_dt_mean": "1/(L T)", "solver_wall_s": "s", "com_speed": "L/T", "rotation_rate": "1/T",
     "end_to_end_distance": "L", "period": "T", "period_error": "T", "frame_period": "T",
     "frame_period_error": "T", "amplitude": "1/L^(1/2)", "com_velocity": "L/T", "angular_velocity": "1/T",
+    "persistence_length": "L",
 }  # fmt: skip
 
 #: Relative size below which a mean rate is round-off: |Omega| < ROUND_OFF (|v| / L + 1 / T).
@@ -96,17 +98,23 @@ def thermal_summary(ds: xr.Dataset) -> dict[str, object]:
     run, those of :data:`DRIFT_KEYS` None with a ``thermal_note``, the classification
     ``undetermined``, and ``equipartition``: per field, the mean elastic energy over its
     equipartition value with its standard error, {field: [ratio, error]}, over the saved frames
-    after the first 20% (see :func:`shapeflow.analysis.thermal.equipartition`; None below 10 frames)."""
-    from shapeflow.analysis.thermal import equipartition
-    from shapeflow.solve.brownian import mean_energy
+    after the first 20% (see :func:`shapeflow.analysis.thermal.equipartition`; None below 10 frames).
+
+    ``persistence_length`` [L]: for a passive rod (all activities 0, uniform grid), the fit of
+    the tangent correlation (:func:`shapeflow.analysis.thermal.run_persistence_length`), else None.
+    ``thermal``: for an active rod, the distributions of speed, rotation rate and kappa_bar
+    from the carried pose, over a lag of 100 diffusive crossover times, with the drift and
+    diffusion fits (:func:`shapeflow.analysis.thermal.active_statistics`: ``lag``, ``speed_mean``,
+    ``speed_std``, ``speed_quantiles``, ``speed_fit``, ``translational_diffusion``, ``crossover``,
+    ``rotation_rate_*``, ``rotational_diffusion_trace``, ``kappa_bar_*``, ``frames``); None for a
+    passive rod, or with ``thermal_stats_note`` when the run cannot give them."""
+    from shapeflow.analysis import thermal
 
     grid = grid_of(ds)
     config = json.loads(ds.attrs["config_json"])
     temperature = float(config["params"]["temperature"])
     kappa = ds["kappa"].values[-1]
-    energies = ds["energy"].values[1:]  # frame 0 is the initial state (no step)
-    blocks = min(20, len(energies) // 4)
-    ratios = equipartition(mean_energy(energies, 0.2, blocks), grid, temperature) if blocks >= 2 else None
+    ratios = thermal.run_equipartition(ds)
     stats = config["stats"]
     return {
         "t_end": float(ds["t"].values[-1]),
@@ -118,6 +126,7 @@ def thermal_summary(ds: xr.Dataset) -> dict[str, object]:
         "thermal_note": "a thermal run: its stored v, Omega and d kappa/dt are the deterministic drift at noisy "
         "states, so speeds, rates, periods and exponents are not measured; see equipartition and docs/theory.md",
         "equipartition": None if ratios is None else {field: list(value) for field, value in ratios.items()},
+        **_thermal_statistics(ds),
         "kappa_bar": float(grid.integrate(kappa)),
         "kappa_max": float(kappa.max()),
         "classification": "undetermined",
@@ -127,6 +136,23 @@ def thermal_summary(ds: xr.Dataset) -> dict[str, object]:
         "params": config["params"],
         "grid": config["grid"],
     }
+
+
+def _thermal_statistics(ds: xr.Dataset) -> dict[str, object]:
+    """``persistence_length`` of a passive thermal run, ``thermal`` (active-rod statistics) of an
+    active one; what a run cannot give is None with ``thermal_stats_note``."""
+    from shapeflow.analysis import thermal
+
+    active = any(float(ds.attrs.get(f"param_{name}", 0.0)) != 0.0 for name in ACTIVITIES)
+    out: dict[str, object] = {"persistence_length": None, "thermal": None}
+    try:
+        if active:
+            out["thermal"] = thermal.active_statistics(ds)
+        else:
+            out["persistence_length"] = thermal.run_persistence_length(ds)
+    except ParameterError as error:
+        out["thermal_stats_note"] = str(error)
+    return out
 
 
 def _rigid_motion(ds: xr.Dataset) -> dict[str, object]:

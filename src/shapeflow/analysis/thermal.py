@@ -4,6 +4,8 @@ diffusion of the rod's rigid motion from the first cell's stored pose."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import xarray as xr
 
@@ -95,3 +97,157 @@ def rigid_diffusion(ds: xr.Dataset, lag: float, blocks: int = 10) -> dict[str, t
         parts = [estimate(b) for b in np.array_split(samples, blocks)]
         out[name] = (float(estimate(samples)), float(np.std(parts, ddof=1) / np.sqrt(blocks)))
     return out
+
+
+# ----------------------------------------------------------------------------
+# Run-level statistics: equipartition, persistence length, active-rod distributions (issue 17)
+# ----------------------------------------------------------------------------
+
+#: Fraction of a thermal run's frames dropped as burn-in by the statistics below.
+BURN_IN = 0.2
+#: The lag of the speed and rotation-rate samples, in crossover times tau_c = 6 D / v^2 of the
+#: centre of mass's displacement fit: below tau_c diffusion dominates the displacement; at
+#: 100 tau_c the mean of |dr| / lag exceeds v by only ~ tau_c / (2 lag) = 0.5%.
+LAG_CROSSOVERS = 100.0
+#: Frame lags of the drift and diffusion fits (and the longest default lag of the samples).
+FIT_LAGS = 10
+#: Quantiles reported for each distribution.
+QUANTILES = (0.05, 0.5, 0.95)
+#: Largest rotation of the midpoint chain between saved frames [rad] that is tracked unaliased.
+MAX_FRAME_TURN = np.pi / 2
+
+
+def _frames_after(ds: xr.Dataset, burn_in: float) -> xr.Dataset:
+    return ds.isel(t=slice(int(burn_in * ds.sizes["t"]), None))
+
+
+def run_equipartition(ds: xr.Dataset, burn_in: float = BURN_IN) -> dict[str, tuple[float, float]] | None:
+    """:func:`equipartition` of a thermal run file's stored energies (frames after ``burn_in``,
+    the first frame being the initial state, with no step), errors from up to 20 block means;
+    None below 8 frames."""
+    from shapeflow.solve.brownian import mean_energy
+
+    energies = ds["energy"].values[1:]
+    blocks = min(20, len(energies) // 4)
+    if blocks < 2:
+        return None
+    temperature = float(ds.attrs["param_temperature"])
+    return equipartition(mean_energy(energies, burn_in, blocks), grid_of(ds), temperature)
+
+
+def run_persistence_length(ds: xr.Dataset, burn_in: float = BURN_IN, max_frames: int = 400) -> float:
+    """l_p [L] of a thermal run's frames after ``burn_in`` (at most ``max_frames`` of them, evenly
+    picked): :func:`persistence_length` of :func:`tangent_correlation` up to half the rod.
+    Defined for a passive rod on a uniform grid (exp(-s / l_p) is its equilibrium law)."""
+    from shapeflow.model.initial import pack
+
+    grid = grid_of(ds)
+    if grid.spacing != "uniform":
+        raise ParameterError(f"the persistence length needs a uniform grid; this run's is {grid.spacing}")
+    sel = _frames_after(ds, burn_in)
+    picked = np.unique(np.linspace(0, sel.sizes["t"] - 1, max_frames).round().astype(int))
+    h, Pi = sel["h"].values[picked], sel["Pi"].values[picked]
+    states = np.array([pack(h[k], Pi[k], grid) for k in range(picked.size)])
+    return persistence_length(tangent_correlation(states, grid, grid.n // 2), float(grid.dm[0]))
+
+
+def rigid_path(ds: xr.Dataset, burn_in: float = BURN_IN) -> tuple[np.ndarray, np.ndarray, float]:
+    """The rigid motion of a thermal run over its frames after ``burn_in``, from the pose the
+    stepper carries (:func:`midpoint_chain`): the centre of mass c (m, 3) [L] (midpoints weighted
+    by the cell widths), the accumulated rotation theta (m, 3) [rad], theta_0 = 0 and
+    theta_(j+1) = theta_j + log Q_j, Q_j the rotation best mapping frame j's centred midpoint chain
+    onto frame j+1's (Kabsch; the centreline only: the thermal spin of the frames about the rod,
+    of diffusivity kB T / (gR L), would alias between frames), and the largest turn |log Q_j| [rad]
+    (theta is unaliased only when it is below :data:`MAX_FRAME_TURN`)."""
+    from shapeflow.analysis.reconstruct import _kabsch
+    from shapeflow.numerics.se3 import so3_log
+
+    sel = _frames_after(ds, burn_in)
+    r, Q = midpoint_chain(sel)
+    dm = grid_of(ds).dm
+    w = dm / dm.sum()
+    e = np.swapaxes(Q, -1, -2)  # (t, cell, director, xyz); weight 0: not used
+    turns = np.array([so3_log(_kabsch(w, r[j], e[j], r[j + 1], e[j + 1], 0.0)) for j in range(len(r) - 1)])
+    theta = np.vstack([np.zeros((1, 3)), np.cumsum(turns, axis=0)])
+    return np.einsum("tka,k->ta", r, w), theta, float(np.max(np.linalg.norm(turns, axis=-1), initial=0.0))
+
+
+def displacement_fit(x: np.ndarray, dt: float, max_lag: int) -> tuple[float, float]:
+    """The fit <|x(t + tau) - x(t)|^2> = a^2 tau^2 + b tau over the lags tau = dt .. max_lag dt of
+    the path x (m, d) (each lag's mean square weighted by its inverse: relative residuals):
+    (a, b), a = 0 where the fitted a^2 is not positive. For a centre of mass moving at speed v
+    with diffusion D: a = v, b = 6 D."""
+    lags = np.arange(1, max_lag + 1)
+    msd = np.array([np.mean(np.sum((x[k:] - x[:-k]) ** 2, axis=1)) for k in lags])
+    tau = lags * dt
+    (a2, b), *_ = np.linalg.lstsq(np.column_stack([tau**2, tau]) / msd[:, None], np.ones_like(msd), rcond=None)
+    return float(np.sqrt(a2)) if a2 > 0.0 else 0.0, float(b)
+
+
+def _distribution(name: str, samples: np.ndarray) -> dict[str, object]:
+    return {f"{name}_mean": float(np.mean(samples)), f"{name}_std": float(np.std(samples)),
+            f"{name}_quantiles": [float(q) for q in np.quantile(samples, QUANTILES)]}  # fmt: skip
+
+
+def active_statistics(ds: xr.Dataset, lag: float | None = None, burn_in: float = BURN_IN) -> dict[str, object]:
+    """Speed, rotation rate and curvature of a thermal (active) run over its frames after
+    ``burn_in`` (its stored v, Omega are the drift at noisy states, not velocities; these come
+    from the carried pose, :func:`rigid_path`).
+
+    Fits of the mean squares over the first :data:`FIT_LAGS` frame lags (:func:`displacement_fit`;
+    short against the rod's reorientation, which would bend v^2 tau^2 down): ``speed_fit``
+    [L/T] and ``translational_diffusion`` D [L^2/T] of the centre of mass (D is resolved only
+    where the frame spacing is not far above the crossover), their crossover ``crossover`` =
+    6 D / v^2 [T] (inf without drift), ``rotation_rate_fit`` [1/T] and
+    ``rotational_diffusion_trace`` (the sum of the three principal rotational diffusivities of
+    the centreline [1/T]). Distributions (``*_mean``, ``*_std``, ``*_quantiles`` at
+    :data:`QUANTILES`) of the sliding samples over ``lag`` [T] (default: :data:`LAG_CROSSOVERS`
+    crossovers, rounded to whole frames, within 1 and :data:`FIT_LAGS` frames): ``speed`` =
+    |c(t + lag) - c(t)| / lag [L/T], ``rotation_rate`` = |theta(t + lag) - theta(t)| / lag [1/T],
+    and per frame ``kappa_bar`` = int kappa du [1] (the mean curvature times L). Also ``lag`` [T],
+    ``frames``; the rotation entries are None, with ``rotation_note``, when the centreline turns
+    more than :data:`MAX_FRAME_TURN` between frames (a nearly straight rod, or too few frames)."""
+    t = ds["t"].values
+    dt = float(t[1] - t[0])
+    com, theta, turn = rigid_path(ds, burn_in)
+    max_lag = min(FIT_LAGS, len(com) // 10)
+    if max_lag < 2:
+        raise ParameterError(f"{len(com)} frames after the burn-in are too few for the active-rod statistics (20 at least)")
+    v, b = displacement_fit(com, dt, max_lag)
+    crossover = b / v**2 if v > 0.0 else math.inf  # 6 D / v^2
+    if lag is None:
+        s = int(np.clip(round(LAG_CROSSOVERS * crossover / dt) if math.isfinite(crossover) else max_lag, 1, max_lag))
+    else:
+        s = int(round(lag / dt))
+        if not 1 <= s <= len(com) // 10:
+            raise ParameterError(f"lag={lag} must be between the frame spacing {dt:g} and {len(com) // 10 * dt:g} (1/10 of the frames) [T]")
+    kappa = _frames_after(ds, burn_in)["kappa"].values
+    out: dict[str, object] = {"lag": s * dt, "frames": len(com), "speed_fit": v, "translational_diffusion": b / 6.0,
+                              "crossover": crossover}  # fmt: skip
+    out |= _distribution("speed", np.linalg.norm(com[s:] - com[:-s], axis=1) / (s * dt))
+    if turn <= MAX_FRAME_TURN:
+        omega, b_rot = displacement_fit(theta, dt, max_lag)
+        out |= {"rotation_rate_fit": omega, "rotational_diffusion_trace": b_rot / 2.0}
+        out |= _distribution("rotation_rate", np.linalg.norm(theta[s:] - theta[:-s], axis=1) / (s * dt))
+    else:
+        out |= dict.fromkeys(("rotation_rate_fit", "rotational_diffusion_trace", "rotation_rate_mean", "rotation_rate_std", "rotation_rate_quantiles"))
+        out["rotation_note"] = f"the centreline turns up to {turn:.3g} rad between frames: save more frames, or the rod is nearly straight"
+    out |= _distribution("kappa_bar", grid_of(ds).integrate(kappa))
+    return out
+
+
+def end_to_end_distance(states: np.ndarray, grid: Grid) -> np.ndarray:
+    """|r(L) - r(0)| [L] (n,) of the states (n, 6 (N-1)): the order parameter of the straight rod
+    (~ L) against the hairpin (folded back), with the tangent e1 of each node carried over the
+    intervals by the Lie-Euler product of :func:`tangent_correlation` (unit strain: the stretch of
+    the stiff rod is below 1e-3)."""
+    n = grid.n
+    Pi = np.zeros((len(states), n + 1, 3))
+    Pi[:, 1:-1] = np.asarray(states).reshape(len(states), n - 1, 6)[:, :, 3:]
+    R = np.broadcast_to(np.eye(3), (len(states), 3, 3))
+    r = np.zeros((len(states), 3))
+    for j in range(n):
+        r = r + grid.dm[j] * 0.5 * R[:, :, 0]
+        R = R @ so3_exp(Pi[:, j] * grid.dm[j])
+        r = r + grid.dm[j] * 0.5 * R[:, :, 0]
+    return np.linalg.norm(r, axis=1)

@@ -12,7 +12,7 @@ import signal
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Optional
 
 import typer
 
@@ -94,6 +94,19 @@ def sweep(
     beta: Spec = "0",
     delta: Spec = "0",
     eps: Spec = "0",
+    temperature: Annotated[
+        str, typer.Option(help="kB T [kR_perp/L] (>= 0): a value, or a:b:k. Points at temperature > 0 run the thermal model "
+                          "(experimental; docs: Thermal fluctuations), once per seed.")
+    ] = "0",
+    seeds: Annotated[
+        int, typer.Option(help="Noise seeds per thermal point: the seeds 0 .. K-1, each its own record; the store's view "
+                          "adds each outcome's mean and standard error over them (<name>_mean, <name>_sem, n_seeds).")
+    ] = 1,
+    param: Annotated[
+        Optional[list[str]],
+        typer.Option(help="NAME=SPEC: another numeric parameter as an axis (a value or a:b:k), e.g. gR=1e-4:1e-3:3 or "
+                     "drag_ratio=0.5; repeatable."),
+    ] = None,
     t_end: Annotated[float, typer.Option(help="Run length per point [T].")] = 0.5,
     n: Annotated[int, typer.Option(help="Grid intervals N.")] = 100,
     n_out: Annotated[int, typer.Option(help="Output intervals per run (the classifier's time resolution).")] = 2000,
@@ -111,9 +124,13 @@ def sweep(
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the counts as one JSON object.")] = False,
 ) -> None:
-    """Run every point of the grid (the Cartesian product of the four activities), storing each
-    point's attractor, period, speed, rotation rate, kappa_bar, kymograph and solver statistics as
-    it finishes. Rerunning the same command computes only what the store lacks."""
+    """Run every point of the grid (the Cartesian product of the four activities, the temperature
+    and any --param axes), storing each point's attractor, period, speed, rotation rate, kappa_bar,
+    kymograph and solver statistics as it finishes. A thermal point (temperature > 0) runs once
+    per seed (--seeds K: seeds 0 .. K-1), each a record of its own, and stores the equipartition
+    ratio per field, the persistence length (passive rod) or the distributions of speed, rotation
+    rate and kappa_bar (active rod); its class is undetermined. Rerunning the same command
+    computes only what the store lacks."""
     from shapeflow.model.params import ParameterError
     from shapeflow.numerics.stepping import SolverSettings
     from shapeflow.sweep.driver import (
@@ -127,11 +144,13 @@ def sweep(
         parse_values,
         spec_count,
         run_sweep,
+        with_seeds,
     )
     from shapeflow.viz.phase_plots import class_counts
 
-    specs = {"alpha": alpha, "beta": beta, "delta": delta, "eps": eps}
-    check_size({name: spec_count(spec, name) for name, spec in specs.items()})  # before any value is built
+    specs = {"alpha": alpha, "beta": beta, "delta": delta, "eps": eps, "temperature": temperature, **_param_specs(param or [])}
+    counts = {name: spec_count(spec, name) for name, spec in specs.items()}
+    check_size({**counts, "seeds": seeds if seeds >= 1 else 1})  # before any value is built
     axes = {name: parse_values(spec, name) for name, spec in specs.items()}
     settings = SweepSettings(
         t_end=t_end, n=n, n_out=n_out, solver=SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps),
@@ -139,7 +158,7 @@ def sweep(
     )  # fmt: skip
     if scheduler and workers is not None:
         raise ParameterError("give --workers (local pool) or --scheduler (Dask cluster), not both")
-    points = grid_points(axes)
+    points = with_seeds(grid_points(axes), seeds)
     SweepStore.check(store, settings)  # nothing is written before every check has passed
     if scheduler:
         executor = DaskExecutor(scheduler)
@@ -168,6 +187,25 @@ def sweep(
         )
     if report.failed:
         fail(f"{report.failed} points failed; their diagnoses are in {store} (message, history)", EXIT_SOLVER)
+
+
+def _param_specs(items: list[str]) -> dict[str, str]:
+    """--param NAME=SPEC items -> {name: spec}: numeric Params fields other than the activities and
+    the temperature (they have their own options), each once."""
+    from shapeflow.model.params import ACTIVITIES, ParameterError
+    from shapeflow.sweep.driver import AXES
+
+    allowed = [name for name in AXES if name not in (*ACTIVITIES, "temperature")]
+    specs: dict[str, str] = {}
+    for item in items:
+        name, sep, spec = item.partition("=")
+        name = name.strip()
+        if not sep or name not in allowed:
+            raise ParameterError(f"--param {item!r}: expected NAME=SPEC with NAME one of {', '.join(allowed)}")
+        if name in specs:
+            raise ParameterError(f"--param {name}=...: given twice")
+        specs[name] = spec.strip()
+    return specs
 
 
 @refuse_bad_input

@@ -47,11 +47,12 @@ from shapeflow.analysis.attractors import (
     largest_lyapunov,
     paper_classification,
 )
+from shapeflow.analysis import thermal
 from shapeflow.analysis.observables import window
 from shapeflow.analysis.reconstruct import reconstruct_dataset, rigid_motion
 from shapeflow.io.runfile import FileFormatError, write_atomic
 from shapeflow.model.grid import Grid
-from shapeflow.model.params import ACTIVITIES, ParameterError, Params
+from shapeflow.model.params import ACTIVITIES, CHOICES, ParameterError, Params
 from shapeflow.numerics.stepping import SolverFailure, SolverSettings
 from shapeflow.solve.simulate import simulate
 
@@ -116,17 +117,39 @@ def check_size(counts: Mapping[str, int]) -> int:
     return count
 
 
+#: Params fields a sweep may take as axes: every numeric one (the activities, temperature,
+#: stiffnesses, drags, length, p, drag ratios, tip loads).
+AXES = tuple(f.name for f in fields(Params) if f.name not in CHOICES)
+
+
 def grid_points(axes: Mapping[str, Sequence[float]], base: Params | None = None) -> list[dict[str, float]]:
-    """Full parameter dicts of the Cartesian product of ``axes`` (activity -> values) over ``base``
-    (default: :class:`Params` defaults)."""
-    unknown = set(axes) - set(ACTIVITIES)
+    """Full parameter dicts of the Cartesian product of ``axes`` (a numeric Params field of
+    :data:`AXES` -> values) over ``base`` (default: :class:`Params` defaults)."""
+    unknown = set(axes) - set(AXES)
     if unknown:
-        raise ParameterError(f"sweep axes {sorted(unknown)}; allowed: {', '.join(ACTIVITIES)}")
+        raise ParameterError(f"sweep axes {sorted(unknown)}; allowed: {', '.join(AXES)}")
     check_size({name: len(values) for name, values in axes.items()})
     base = Params() if base is None else base
     names = list(axes)
     combos = itertools.product(*axes.values())
     return [base.replace(**dict(zip(names, map(float, combo), strict=True))).as_dict() for combo in combos]
+
+
+def with_seeds(points: Sequence[Mapping[str, float]], seeds: int) -> list[dict[str, Any]]:
+    """Each point once per noise seed 0 .. seeds-1 (its ``seed`` entry); a point at temperature 0
+    is deterministic and kept once (seed 0), so that ``seeds`` > 1 repeats only thermal points."""
+    if isinstance(seeds, bool) or int(seeds) != seeds or seeds < 1:
+        raise ParameterError(f"--seeds {seeds}: must be an integer >= 1 (the seeds 0 .. K-1)")
+    check_size({"point": len(points), "seed": int(seeds)})
+    thermal = [float(p.get("temperature", 0.0)) > 0.0 for p in points]
+    return [{**p, "seed": s} for p, hot in zip(points, thermal, strict=True) for s in range(int(seeds) if hot else 1)]
+
+
+def split_seed(point: Mapping[str, Any]) -> tuple[dict[str, Any], int]:
+    """A point's parameters and its noise seed (0 when absent, and always 0 at temperature 0)."""
+    params = {k: v for k, v in point.items() if k != "seed"}
+    seed = int(point.get("seed", 0)) if float(params.get("temperature", 0.0)) > 0.0 else 0
+    return params, seed
 
 
 # ----------------------------------------------------------------------------
@@ -181,9 +204,14 @@ def _digest(obj: object) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()[:24]
 
 
-def point_key(params: Mapping[str, float], settings: SweepSettings) -> str:
-    """The store key of a point: a hash of its full parameters and the settings."""
-    return _digest({"params": Params(**params).as_dict(), "settings": settings.as_dict()})
+def point_key(params: Mapping[str, Any], settings: SweepSettings) -> str:
+    """The store key of a point: a hash of its full parameters and the settings, and of its
+    noise seed for a thermal point (a deterministic point's key is the one it always had)."""
+    values, seed = split_seed(params)
+    body: dict[str, Any] = {"params": Params(**values).as_dict(), "settings": settings.as_dict()}
+    if Params(**values).temperature > 0.0:
+        body["seed"] = seed
+    return _digest(body)
 
 
 def _kymograph(ds: xr.Dataset, settings: SweepSettings) -> dict[str, list]:
@@ -212,11 +240,12 @@ def _rigid_motion(ds: xr.Dataset, attractor: Attractor, settings: SweepSettings)
 
 
 def _solver_stats(ds: xr.Dataset | None) -> dict[str, Any] | None:
-    """The solver's counters (deterministic; its wall time goes to the record's ``run``)."""
+    """The solver's counters (deterministic; its wall time goes to the record's ``run``; None for
+    those the stepper does not keep: a thermal run has fixed steps, no rejections)."""
     if ds is None:
         return None
     stats = json.loads(ds.attrs["config_json"])["stats"]
-    return {k: stats[k] for k in SOLVER_STATS}
+    return {k: stats.get(k) for k in SOLVER_STATS}
 
 
 def run_point(params: Mapping[str, float], settings: SweepSettings, attempt: int = 1) -> dict[str, Any]:
@@ -225,11 +254,13 @@ def run_point(params: Mapping[str, float], settings: SweepSettings, attempt: int
     warnings).
     A solver failure gives ``status = "failed"`` with the solver's diagnosis in ``message``."""
     start, cpu = time.perf_counter(), time.process_time()
-    p = Params(**params)
+    values, seed = split_seed(params)
+    p = Params(**values)
     record: dict[str, Any] = {
-        "key": point_key(p.as_dict(), settings),
+        "key": point_key({**p.as_dict(), "seed": seed}, settings),
         "settings_key": settings.key(),
         "params": p.as_dict(),
+        "seed": seed,
         "attempts": attempt,
         "history": [],
     }
@@ -237,10 +268,13 @@ def run_point(params: Mapping[str, float], settings: SweepSettings, attempt: int
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            ds = simulate(p, settings.t_end, n_out=settings.n_out, grid=Grid(settings.n), settings=settings.solver)
-            lyapunov = largest_lyapunov(ds, settings.lyapunov_t) if settings.lyapunov_t > 0 else None
-            attractor = classify(ds, settings=settings.classifier, lyapunov=lyapunov)
-            record.update(status="ok", message="ok", **_outcome(ds, attractor, settings))
+            ds = simulate(p, settings.t_end, n_out=settings.n_out, grid=Grid(settings.n), settings=settings.solver, seed=seed)
+            if p.temperature > 0.0:
+                record.update(status="ok", message="ok", **_thermal_outcome(ds, settings))
+            else:
+                lyapunov = largest_lyapunov(ds, settings.lyapunov_t) if settings.lyapunov_t > 0 else None
+                attractor = classify(ds, settings=settings.classifier, lyapunov=lyapunov)
+                record.update(status="ok", message="ok", **_outcome(ds, attractor, settings))
         except SolverFailure as failure:
             ds = getattr(failure, "dataset", ds)
             record.update(status="failed", message=str(failure), classification=None)
@@ -275,11 +309,43 @@ def _outcome(ds: xr.Dataset, attractor: Attractor, settings: SweepSettings) -> d
     }
 
 
-def failed_record(params: Mapping[str, float], settings: SweepSettings, attempt: int, message: str) -> dict[str, Any]:
+#: What a thermal point stores of its run besides kappa_bar, speed and rotation_rate (the
+#: means of its distributions): the equipartition ratio per field, the persistence length of a
+#: passive rod, and for an active rod the rest of :func:`shapeflow.analysis.thermal.active_statistics`.
+THERMAL_SCALARS = (
+    *(f"equipartition_{field}" for field in thermal.DOF), "persistence_length", "speed_std", "speed_fit",
+    "translational_diffusion", "rotation_rate_std", "rotation_rate_fit", "rotational_diffusion_trace",
+    "kappa_bar_std", "lag",
+)  # fmt: skip
+
+
+def _thermal_outcome(ds: xr.Dataset, settings: SweepSettings) -> dict[str, Any]:
+    """A thermal point's outcomes (:data:`THERMAL_SCALARS`; None where not defined): the
+    attractor classes are the deterministic dynamics', so its classification is ``undetermined``."""
+    from shapeflow.analysis.summary import thermal_summary
+
+    s = thermal_summary(ds)
+    active = s["thermal"] or {}
+    out: dict[str, Any] = dict.fromkeys(("period", "frame_period", "phase_shift", "amplitude", "growth_rate", "drift", "lyapunov"))
+    out |= {
+        "classification": "undetermined", "reason": "thermal run: the classes are those of the deterministic dynamics",
+        "classification_paper": "undetermined", "kappa_bar": active.get("kappa_bar_mean"),
+        "speed": active.get("speed_mean"), "rotation_rate": active.get("rotation_rate_mean"),
+        **{name: active.get(name) for name in THERMAL_SCALARS},
+        **{f"equipartition_{f}": None if s["equipartition"] is None else s["equipartition"][f][0] for f in thermal.DOF},
+        "persistence_length": s["persistence_length"], "thermal_stats_note": s.get("thermal_stats_note"),
+        "kymograph": _kymograph(ds, settings),
+    }  # fmt: skip
+    return out
+
+
+def failed_record(params: Mapping[str, Any], settings: SweepSettings, attempt: int, message: str) -> dict[str, Any]:
     """The record of a point whose task itself failed (a worker error, not a solver failure)."""
-    p = Params(**params).as_dict()
+    values, seed = split_seed(params)
+    p = Params(**values).as_dict()
     return {
-        "key": point_key(p, settings), "settings_key": settings.key(), "params": p, "attempts": attempt,
+        "key": point_key({**p, "seed": seed}, settings), "settings_key": settings.key(), "params": p, "seed": seed,
+        "attempts": attempt,
         "history": [], "status": "failed", "message": message, "classification": None, "solver": None,
         "run": {"wall_s": 0.0, "cpu_s": 0.0, "solver_wall_s": None, "host": socket.gethostname(), "pid": os.getpid(),
                 "warnings": []},
@@ -425,11 +491,50 @@ def _number(value: object) -> float:
     return math.nan if value is None else float(value)
 
 
+def _param(record: Mapping[str, Any], name: str) -> float:
+    """A record's value of the numeric Params field ``name`` (as_dict leaves out defaults)."""
+    return float(record["params"].get(name, Params.__dataclass_fields__[name].default))
+
+
+def _sort_key(record: Mapping[str, Any]) -> tuple:
+    """Activities first (as before seeds and other axes existed), then the other fields, then the seed."""
+    others = [name for name in AXES if name not in ACTIVITIES]
+    return (*(_param(record, a) for a in (*ACTIVITIES, *others)), str(record["params"]), record.get("seed", 0))
+
+
+def ensemble_statistics(records: Sequence[Mapping[str, Any]], names: Sequence[str]) -> dict[str, np.ndarray]:
+    """Per record (in the given order), the statistics of its ensemble, the records with the same
+    parameters (all seeds): ``n_seeds`` (its records with status ok) and, for every outcome in
+    ``names``, ``<name>_mean`` and ``<name>_sem`` (the standard error of the mean, std (ddof 1) /
+    sqrt(n)) over the ok records where the outcome is defined; NaN where it is nowhere defined
+    (the sem also with a single value)."""
+    groups: dict[str, list[int]] = {}
+    for i, r in enumerate(records):
+        groups.setdefault(json.dumps(r["params"], sort_keys=True), []).append(i)
+    out = {"n_seeds": np.zeros(len(records), dtype=np.int64)}
+    out |= {f"{name}_{stat}": np.full(len(records), np.nan) for name in names for stat in ("mean", "sem")}
+    for members in groups.values():
+        ok = [i for i in members if records[i]["status"] == "ok"]
+        out["n_seeds"][members] = len(ok)
+        for name in names:
+            x = np.array([_number(records[i].get(name)) for i in ok], dtype=float)
+            x = x[np.isfinite(x)]
+            if x.size:
+                out[f"{name}_mean"][members] = x.mean()
+            if x.size > 1:
+                out[f"{name}_sem"][members] = x.std(ddof=1) / math.sqrt(x.size)
+    return out
+
+
 def sweep_dataset(records: Sequence[Mapping[str, Any]], settings: SweepSettings) -> xr.Dataset:
-    """The records as a Dataset over ``point``: the activities as coordinates, ``classification``
-    ("failed" for failed points), ``status``, ``message``, the scalars, the Lyapunov exponent and
-    its interval, solver statistics and the kymographs (point, kt, ku); NaN where not defined."""
-    records = sorted(records, key=lambda r: tuple(r["params"][a] for a in ACTIVITIES))
+    """The records as a Dataset over ``point`` (one per record: a thermal point once per seed):
+    the activities, ``temperature``, ``seed`` and any other Params field that varies as
+    coordinates, ``classification`` ("failed" for failed points), ``status``, ``message``, the
+    scalars (:data:`SCALARS`, :data:`THERMAL_SCALARS`), the Lyapunov exponent and its interval,
+    solver statistics, the kymographs (point, kt, ku), and per point the statistics of its
+    ensemble over the seeds (:func:`ensemble_statistics` of every scalar: ``<name>_mean``,
+    ``<name>_sem``, ``n_seeds``; the same values on each of its seeds' points); NaN where not defined."""
+    records = sorted(records, key=_sort_key)
     n = len(records)
     kt, ku = settings.kymograph_t, settings.kymograph_u
     kymo = np.full((n, kt, ku), np.nan)
@@ -449,7 +554,8 @@ def sweep_dataset(records: Sequence[Mapping[str, Any]], settings: SweepSettings)
         "status": text("status"),
         "message": text("message"),
         "attempts": ("point", np.array([r["attempts"] for r in records], dtype=np.int64)),
-        **{name: ("point", np.array([_number(r.get(name)) for r in records])) for name in SCALARS},
+        **{name: ("point", np.array([_number(r.get(name)) for r in records])) for name in (*SCALARS, *THERMAL_SCALARS)},
+        **{name: ("point", values) for name, values in ensemble_statistics(records, (*SCALARS, *THERMAL_SCALARS)).items()},
         "lyapunov": ("point", np.array([_number(d["exponent"]) for d in lyap])),
         "lyapunov_lo": ("point", np.array([_number(d["ci"][0]) for d in lyap])),
         "lyapunov_hi": ("point", np.array([_number(d["ci"][1]) for d in lyap])),
@@ -460,7 +566,9 @@ def sweep_dataset(records: Sequence[Mapping[str, Any]], settings: SweepSettings)
         **{name: ("point", np.array([_number(r["run"].get(name)) for r in records])) for name in RUN_STATS},
         "kymograph": (("point", "kt", "ku"), kymo, {"long_name": "kappa over the classifier's window", "units": "1/L"}),
     }
-    coords = {a: ("point", np.array([r["params"][a] for r in records], dtype=float)) for a in ACTIVITIES}
+    varying = [a for a in AXES if a not in (*ACTIVITIES, "temperature") and len({_param(r, a) for r in records}) > 1]
+    coords = {a: ("point", np.array([_param(r, a) for r in records], dtype=float)) for a in (*ACTIVITIES, "temperature", *varying)}
+    coords["seed"] = ("point", np.array([r.get("seed", 0) for r in records], dtype=np.int64))
     coords["key"] = ("point", np.array([r["key"] for r in records], dtype=object))
     sample = next((r["kymograph"] for r in records if r.get("kymograph")), None)
     if sample is not None:
