@@ -144,23 +144,32 @@ fig, ax = plt.subplots(figsize=(5, 3.4), layout="constrained")
 for state, marker in (("straight", "o"), ("hairpin", "s")):
     k = np.array([rates[T][state][0] for T in TEMPERATURES])
     err = np.array([rates[T][state][1] for T in TEMPERATURES])
-    slope, intercept = np.polyfit(inv_T, np.log(k), 1, w=k / err)
+    w2 = (k / err) ** 2  # 1 / var(ln k)
+    slope, intercept = np.polyfit(inv_T, np.log(k), 1, w=np.sqrt(w2))
+    slope_err = 1 / np.sqrt(np.sum(w2 * (inv_T - np.sum(w2 * inv_T) / np.sum(w2)) ** 2))
     ax.errorbar(inv_T, k, yerr=err, fmt=marker, label=f"out of the {state} rod" if state == "straight" else "out of the hairpin")
     ax.plot(inv_T, np.exp(intercept + slope * inv_T), "k:", lw=0.8)
-    print(f"out of the {state}: effective barrier {-slope:.3f} kR_perp/L = {-slope / TEMPERATURES[0]:.1f} kB T at kB T = {TEMPERATURES[0]}")
+    print(f"out of the {state}: effective barrier {-slope:.3f} +- {slope_err:.3f} kR_perp/L "
+          f"= {-slope / TEMPERATURES[0]:.1f} +- {slope_err / TEMPERATURES[0]:.1f} kB T at kB T = {TEMPERATURES[0]}")
 ax.set_yscale("log")
 ax.set_xlabel(r"$1 / k_BT$ [$L / k^R_\perp$]")
 ax.set_ylabel(r"switching rate [$1/T$]")
 ax.legend(fontsize=8);
 
 # %%
+for temperature, (t, d, _) in runs.items():
+    hairpin_time = np.mean(d < 0.5 * (STRAIGHT + HAIRPIN))
+    print(f"kB T = {temperature}: fraction of the time folded (|r(L) - r(0)| below the midway threshold) {hairpin_time:.2f}")
 print(f"compute time of this page: {time.perf_counter() - start:.0f} s")
 
 # %% [markdown]
-# Both rates fall as the temperature drops, and the straight rod's escape and the hairpin's
-# escape have their own barriers: where one is higher, that state holds the rod longer and the
-# ensemble spends more of its time there. Close to $\delta_c$ the straight rod's barrier shrinks
-# to zero (the unstable branch of small hairpins shrinks onto it), close to the fold the
-# hairpin's does. For an ensemble of such runs over seeds and temperatures, see
-# `shapeflow sweep --temperature a:b:k --seeds K` ({doc}`../howto/index`), which stores the
+# The straight rod's escape is the activated one: its rate grows steeply with the temperature
+# and its effective barrier is several $k_BT$. The hairpin's escape depends far less on the
+# temperature in this range: its barrier comes out small against $k_BT$ and is not resolved
+# from zero by these runs, so colder or longer runs (or $\delta$ further from the fold) would be
+# needed to see it activated. As the temperature drops, the straight rod therefore holds the rod
+# for a growing share of the time. Close to $\delta_c$ the straight rod's barrier shrinks to
+# zero (the unstable branch of small hairpins shrinks onto it); close to the fold the hairpin's does.
+# For ensembles of such runs over seeds and temperatures, see
+# `shapeflow sweep --temperature a:b:k --seeds K` ({ref}`cli-shapeflow-sweep`), which stores the
 # mean and standard error of every outcome over the seeds.

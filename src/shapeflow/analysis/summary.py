@@ -145,6 +145,8 @@ def _thermal_statistics(ds: xr.Dataset) -> dict[str, object]:
 
     active = any(float(ds.attrs.get(f"param_{name}", 0.0)) != 0.0 for name in ACTIVITIES)
     out: dict[str, object] = {"persistence_length": None, "thermal": None}
+    if active and "cell_position" not in ds:
+        return out | {"thermal_stats_note": "this run file has no carried pose (written before it existed): no speed or rotation"}
     try:
         if active:
             out["thermal"] = thermal.active_statistics(ds)

@@ -141,8 +141,7 @@ def with_seeds(points: Sequence[Mapping[str, float]], seeds: int) -> list[dict[s
     if isinstance(seeds, bool) or int(seeds) != seeds or seeds < 1:
         raise ParameterError(f"--seeds {seeds}: must be an integer >= 1 (the seeds 0 .. K-1)")
     check_size({"point": len(points), "seed": int(seeds)})
-    thermal = [float(p.get("temperature", 0.0)) > 0.0 for p in points]
-    return [{**p, "seed": s} for p, hot in zip(points, thermal, strict=True) for s in range(int(seeds) if hot else 1)]
+    return [{**p, "seed": s} for p in points for s in range(int(seeds) if float(p.get("temperature", 0.0)) > 0.0 else 1)]
 
 
 def split_seed(point: Mapping[str, Any]) -> tuple[dict[str, Any], int]:
