@@ -24,7 +24,7 @@ TINY = ["--temperature", "0.05:0.1:2", "--seeds", "3", "--t-end", "0.05", "--n",
 
 
 def _shapeflow(*args: str, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "shapeflow", *args], capture_output=True, text=True, cwd=cwd, timeout=600)
+    return subprocess.run([sys.executable, "-m", "shapeflow", *args], check=False, capture_output=True, text=True, cwd=cwd, timeout=600)
 
 
 def _records(store) -> list[dict]:

@@ -12,7 +12,6 @@ from shapeflow.io.runfile import grid_of
 from shapeflow.model.grid import mean_speed
 from shapeflow.model.params import ACTIVITIES, ParameterError
 
-
 #: Units of the summary's keys (lengths in L, times in T = gT L^4 / kR_perp); absent: dimensionless.
 UNITS = {
     "t_end": "T", "speed_mean": "L/T", "angular_speed_mean": "1/T", "kappa_bar": "1", "kappa_max": "1/L",

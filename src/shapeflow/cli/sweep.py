@@ -12,7 +12,7 @@ import signal
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -103,7 +103,7 @@ def sweep(
                           "adds each outcome's mean and standard error over them (<name>_mean, <name>_sem, n_seeds).")
     ] = 1,
     param: Annotated[
-        Optional[list[str]],
+        list[str] | None,
         typer.Option(help="NAME=SPEC: another numeric parameter as an axis (a value or a:b:k), e.g. gR=1e-4:1e-3:3 or "
                      "drag_ratio=0.5; repeatable."),
     ] = None,
@@ -142,15 +142,15 @@ def sweep(
         check_size,
         grid_points,
         parse_values,
-        spec_count,
         run_sweep,
+        spec_count,
         with_seeds,
     )
     from shapeflow.viz.phase_plots import class_counts
 
     specs = {"alpha": alpha, "beta": beta, "delta": delta, "eps": eps, "temperature": temperature, **_param_specs(param or [])}
     counts = {name: spec_count(spec, name) for name, spec in specs.items()}
-    check_size({**counts, "seeds": seeds if seeds >= 1 else 1})  # before any value is built
+    check_size({**counts, "seeds": max(seeds, 1)})  # before any value is built
     axes = {name: parse_values(spec, name) for name, spec in specs.items()}
     settings = SweepSettings(
         t_end=t_end, n=n, n_out=n_out, solver=SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps),

@@ -40,6 +40,7 @@ from typing import Any, Protocol
 import numpy as np
 import xarray as xr
 
+from shapeflow.analysis import thermal
 from shapeflow.analysis.attractors import (
     Attractor,
     ClassifierSettings,
@@ -47,7 +48,6 @@ from shapeflow.analysis.attractors import (
     largest_lyapunov,
     paper_classification,
 )
-from shapeflow.analysis import thermal
 from shapeflow.analysis.observables import window
 from shapeflow.analysis.reconstruct import reconstruct_dataset, rigid_motion
 from shapeflow.io.runfile import FileFormatError, write_atomic
