@@ -136,7 +136,7 @@ for temperature, (t, d, _) in runs.items():
 # For escape over a barrier $\Delta U$ the rate goes as $k \propto e^{-\Delta U / k_BT}$ (Kramers):
 # $\ln k$ is linear in $1/k_BT$ with slope $-\Delta U$. A weighted line through the points gives an
 # effective barrier for each direction (in units of $k^R_\perp/L$; with only three temperatures
-# and tens of switches each, the barriers are rough):
+# and some tens of switches in all, the barriers are rough):
 
 # %%
 inv_T = 1 / np.array(TEMPERATURES)
