@@ -148,17 +148,37 @@ def test_summary_of_an_active_thermal_run_reports_its_distributions(u_shape_20, 
     assert a["rotation_rate_mean"] > 0 and a["rotational_diffusion_trace"] > 0
 
 
+def _hairpin_rates(n: int, temperatures: tuple[float, ...], t_end: float = 0.1) -> tuple[float, list[dict]]:
+    """The deterministic hairpin's rotation rate (delta = 10, N = n) and the active statistics of
+    thermal runs from it at each temperature (seed 1, frames 2.5e-4 T apart: 0.5 rad of turn)."""
+    hairpin = sf.simulate(sf.Params(delta=10.0), 0.6, n_out=3000, grid=sf.Grid(n))
+    runs = [sf.simulate(sf.Params(delta=10.0, temperature=t), t_end, n_out=int(4000 * t_end), grid=sf.Grid(n),
+                        y0=hairpin["state"].values, seed=1) for t in temperatures]  # fmt: skip
+    return sf.summary(hairpin)["rotation_rate"], [thermal.active_statistics(ds) for ds in runs]
+
+
 def test_thermal_hairpin_rotates_at_the_deterministic_rate():
-    """The hairpin (delta = 10, N = 20) at kB T = 0.005: the rotation rate of its centreline from
-    the carried pose is the deterministic one, and its centre of mass barely moves."""
-    hairpin = sf.simulate(sf.Params(delta=10.0), 0.6, n_out=3000, grid=sf.Grid(20))
-    deterministic = sf.summary(hairpin)
-    ds = sf.simulate(sf.Params(delta=10.0, temperature=0.005), 0.1, n_out=400, grid=sf.Grid(20),
-                     y0=hairpin["state"].values, seed=1)  # fmt: skip
-    a = thermal.active_statistics(ds)
-    assert a["rotation_rate_fit"] == pytest.approx(deterministic["rotation_rate"], rel=0.03)
-    assert a["rotation_rate_mean"] == pytest.approx(deterministic["rotation_rate"], rel=0.03)
-    assert a["speed_mean"] < 0.02 * deterministic["rotation_rate"] * float(ds.attrs["param_L"])  # against the tip speed ~ rate L
+    """The hairpin (delta = 10, N = 20) at kB T = 0.005 turns at the rate of the thermal scheme
+    without noise (kB T = 1e-6) within 1%, and its centre of mass barely moves; that rate is the
+    deterministic model's up to the gradient form's O(N^-2) difference (2% at N = 20; see the
+    slow test below)."""
+    deterministic, (cold, warm) = _hairpin_rates(20, (1e-6, 0.005))
+    for a in (warm["rotation_rate_fit"], warm["rotation_rate_mean"]):
+        assert a == pytest.approx(cold["rotation_rate_fit"], rel=0.01)
+    assert warm["speed_mean"] < 0.01 * deterministic  # L/T, against the tip speed ~ rate L
+    assert cold["rotation_rate_fit"] == pytest.approx(deterministic, rel=0.03)
+
+
+@pytest.mark.slow
+def test_thermal_schemes_hairpin_rate_meets_the_deterministic_one_at_second_order():
+    """Without noise, the thermal scheme's hairpin (gradient form: averages of products) turns at
+    the deterministic model's rate (products of averages) up to a difference that falls ~4x from
+    N = 20 to 40."""
+    gaps = []
+    for n in (20, 40):
+        deterministic, (cold,) = _hairpin_rates(n, (1e-6,), 0.05)
+        gaps.append(abs(cold["rotation_rate_fit"] / deterministic - 1))
+    assert 3.0 < gaps[0] / gaps[1] < 5.5
 
 
 @pytest.mark.slow
