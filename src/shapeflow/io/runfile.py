@@ -43,6 +43,7 @@ import xarray as xr
 
 from shapeflow._version import __version__
 from shapeflow.model.coefficients import Profiles, set_row
+from shapeflow.model import sbt
 from shapeflow.model.dynamics import node_velocities
 from shapeflow.model.ends import Layout, end_table
 from shapeflow.model.grid import Grid
@@ -105,7 +106,7 @@ def to_dataset(
     for k, y in enumerate(traj.Y):
         coef = table.at(float(traj.t[k]))
         profiled[k] = coef[rows]
-        v[k], Om[k] = node_velocities(y, coef, grid, ends)
+        v[k], Om[k] = sbt.node_velocities(y, coef, grid, params) if params.hydro == "sbt" else node_velocities(y, coef, grid, ends)
     dims = ("t", "u", "component")
     ds = xr.Dataset(
         {

@@ -30,10 +30,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shapeflow.model.params import ParameterError
+from shapeflow.model.params import RADIUS_PROFILES, ParameterError
 
 #: Radius profiles a(s): ``uniform`` a = eps L, ``spheroid`` a = 2 eps sqrt(s (L - s)).
-PROFILES = ("uniform", "spheroid")
+PROFILES = RADIUS_PROFILES
 #: RPY width of a line that matches SBT's local term for radius a: delta = RPY_WIDTH * a.
 RPY_WIDTH = math.exp(1.5) / 4
 #: Margin of the RPY width over the SBT-matching one: keeps the local correction positive where the
@@ -116,13 +116,28 @@ def discretise(r: np.ndarray, radius: Radius) -> Discretisation:
     w = np.diff(bounds)
     t = np.gradient(r, s, axis=0, edge_order=2)
     t /= np.linalg.norm(t, axis=1)[:, None]
-    delta = max(WIDTH_MARGIN * RPY_WIDTH * radius.aspect * length, float(h.max()))
-    c = radius.mean_log(bounds[:-1], bounds[1:], length)
+    delta = rpy_width(radius, length, float(h.max()))
+    c_i, c_tt = local_correction(s, w, bounds, radius, delta)
+    return Discretisation(s=s, w=w, t=t, delta=delta, c_i=c_i, c_tt=c_tt)
+
+
+def rpy_width(radius: Radius, length: float, spacing: float) -> float:
+    """The RPY width delta = max(1.1 e^{3/2} a_max / 4, largest node spacing) [L]."""
+    return max(WIDTH_MARGIN * RPY_WIDTH * radius.aspect * length, spacing)
+
+
+def local_correction(
+    s: np.ndarray, w: np.ndarray, bounds: np.ndarray, radius: Radius, delta: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The local correction C = c_i I + c_tt t t (8 pi mu times the mobility; (M,) each) of the
+    quadrature nodes s (M,) with weights w (M,) whose cells are [bounds[k], bounds[k+1]] on a rod
+    of length bounds[-1]: SBT's local term minus the RPY sum of a constant density along the
+    tangent line, floored at 0 (within 2 delta of a blunt end)."""
+    c = radius.mean_log(bounds[:-1], bounds[1:], float(bounds[-1]))
     line_i, line_rr = rpy_coefficients(np.abs(s[:, None] - s[None, :]), delta)
-    perp = c + 1.0 - line_i @ w  # SBT's local term minus the RPY sum of a constant f along the tangent line
-    par = 2.0 * c - 2.0 - (line_i + line_rr) @ w
-    perp, par = np.maximum(perp, 0.0), np.maximum(par, 0.0)
-    return Discretisation(s=s, w=w, t=t, delta=delta, c_i=perp, c_tt=par - perp)
+    perp = np.maximum(c + 1.0 - line_i @ w, 0.0)
+    par = np.maximum(2.0 * c - 2.0 - (line_i + line_rr) @ w, 0.0)
+    return perp, par - perp
 
 
 def mobility(r: np.ndarray, radius: Radius, mu: float = 1.0) -> np.ndarray:

@@ -91,6 +91,10 @@ class Params:
     tip_force: float = 0.0
     tip_torque: float = 0.0
     tip_load: str = "follower"
+    # the drag law (docs/theory.md, "Slender-body theory in the integrator"); defaults: the paper's local drag
+    hydro: str = "local"
+    aspect: float = 0.01
+    radius_profile: str = "uniform"
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -112,6 +116,7 @@ class Params:
                 raise ParameterError(f"parameter {f.name}={value} must be > 0 (a stiffness, drag or length)")
             if f.name == "temperature" and value < 0.0:
                 raise ParameterError(f"parameter temperature={value} must be >= 0 (kB T in units of kR_perp / L)")
+        self._check_hydro()
         self._check_ends()
 
     def _check_ends(self) -> None:
@@ -132,6 +137,28 @@ class Params:
                 "temperature > 0 needs the paper's rod (free ends, no loads, p = 0, drag ratios 1); "
                 f"got {', '.join(f'{k}={v!r}' for k, v in self.extensions().items())}"
             )
+
+    def _check_hydro(self) -> None:
+        """Refuse drag-law settings that do not go together (docs/theory.md, "Slender-body theory in the integrator")."""
+        lo, hi = ASPECT_RANGE
+        if not lo <= self.aspect <= hi:
+            raise ParameterError(f"parameter aspect={self.aspect}: the aspect ratio radius/length must be in [{lo:g}, {hi:g}]")
+        if self.hydro == "local":
+            if self.aspect != 0.01 or self.radius_profile != "uniform":
+                raise ParameterError("aspect and radius_profile set the slender-body drag: they need hydro='sbt'")
+            return
+        refused = {
+            "temperature > 0": (self.temperature > 0.0, "the thermal noise of SBT (covariance 2 kB T times the mobility) is not implemented"),
+            f"left={self.left!r}, right={self.right!r}": (
+                self.left != "free" or self.right != "free",
+                "a clamp or hinge holds the rod by a reaction force at the end, a point force on the fluid that the "
+                "discretised mobility does not carry; SBT needs free ends (tip loads at a free end are allowed)",
+            ),
+            f"drag_ratio={self.drag_ratio}": (self.drag_ratio != 1.0, "SBT sets the translational drag and its anisotropy"),
+        }
+        for what, (bad, why) in refused.items():
+            if bad:
+                raise ParameterError(f"hydro='sbt' with {what}: {why}")
 
     def extensions(self) -> dict[str, float | str]:
         """The fields beyond the paper's model that differ from their defaults (ends, loads, p, drag ratios)."""
@@ -192,3 +219,21 @@ COEF_ROWS = (
 )  # fmt: skip
 #: Row index of each coefficient in that table, e.g. ``coef[ROW["alpha"]]``.
 ROW: dict[str, int] = {name: i for i, name in enumerate(COEF_ROWS)}
+
+
+# ----------------------------------------------------------------------------
+# The drag law: local (the paper's) or slender-body theory (docs/theory.md,
+# "Slender-body theory in the integrator").
+# ----------------------------------------------------------------------------
+
+#: Drag laws (``Params.hydro``): the local resistive drag gT, gR or slender-body theory.
+HYDRO = ("local", "sbt")
+#: Radius profiles a(s) of slender-body theory: uniform a = aspect L, spheroid a = 2 aspect sqrt(s (L - s)).
+RADIUS_PROFILES = ("uniform", "spheroid")
+#: Allowed aspect ratios radius / length at the middle: slender (SBT's error is O(aspect^2)).
+ASPECT_RANGE = (1e-6, 0.1)
+#: The drag-law fields, beyond the paper's model when not at their defaults.
+HYDRO_FIELDS = ("hydro", "aspect", "radius_profile")
+CHOICES.update(hydro=HYDRO, radius_profile=RADIUS_PROFILES)
+EXTENSIONS += HYDRO_FIELDS
+

@@ -25,6 +25,7 @@ from shapeflow.model.dynamics import (
     shape_channels_into,
 )
 from shapeflow.model.ends import PAPER_ENDS, Layout, end_table
+from shapeflow.model import sbt
 from shapeflow.model.grid import Grid
 from shapeflow.model.params import ParameterError, Params
 from shapeflow.model.rod import StepRecord, rod
@@ -166,6 +167,8 @@ def integrate(
         raise ParameterError("output times must be a strictly increasing 1-D array of >= 2 values")
     tracker = tracker_of(progress, checkpoint, checkpoint_every, should_stop, settings.chunk, tracker)
     table = CoefficientTable(params.coefficients(grid.n + 1)) if table is None else table
+    if params.hydro == "sbt":
+        return _integrate_sbt(params, grid, y0, t_out, settings, table, resume, tracker)
     layout = Layout.of(grid, params)
     n_unknowns = layout.n_unknowns
     Y = np.full((t_out.size, n_unknowns), np.nan)
@@ -255,6 +258,8 @@ def tangent_flow(
     trajectory is then that of a plain run), or y and w if ``tangent_error``. Raises
     :class:`SolverFailure` if the stepper fails."""
     times = np.asarray(times, dtype=float)
+    if params.hydro != "local":
+        raise ParameterError(f"tangent vectors need hydro='local' (the Rosenbrock stepper's exact Jacobian); got hydro={params.hydro!r}")
     table = CoefficientTable(params.coefficients(grid.n + 1)) if table is None else table
     y = np.array(y0, dtype=float, copy=True)
     if W.ndim != 2 or W.shape[1] != y.size or not W.flags.c_contiguous:
@@ -279,3 +284,94 @@ def tangent_flow(
 
 def _failure(partial: Callable[[str, str], Trajectory], status: str, message: str) -> tuple[str, Trajectory]:
     return message, partial(status, message)
+
+
+# ----------------------------------------------------------------------------
+# Slender-body drag (docs/theory.md, "Slender-body theory in the integrator"): the
+# mobility couples all nodes, so the exact Jacobian is dense; BDF reuses it over many
+# steps, which a Rosenbrock method (a fresh exact Jacobian every step) cannot.
+# ----------------------------------------------------------------------------
+
+SBT_METHOD = "BDF (scipy, orders 1-5, dense output), exact dense Jacobian by complex steps, dense LU"
+
+
+def _integrate_sbt(
+    params: Params,
+    grid: Grid,
+    y0: np.ndarray,
+    t_out: np.ndarray,
+    settings: SolverSettings,
+    table: CoefficientTable,
+    resume: tuple[np.ndarray, StepperState, StepRecord] | None,
+    tracker: Tracker,
+) -> Trajectory:
+    """:func:`integrate` for ``params.hydro == 'sbt'``: scipy's BDF on the model of
+    :mod:`shapeflow.model.sbt` with its exact dense Jacobian, frames from BDF's dense output, the
+    step record after every accepted step. A resumed run restarts BDF at its last frame."""
+    from scipy.integrate import BDF
+
+    model = sbt.slender(table, grid, float(t_out[0]), params)
+    n = 6 * model.n_blocks
+    Y = np.full((t_out.size, n), np.nan)
+    if resume is None:
+        state, record, y = StepperState(h=float(settings.h0)), StepRecord(), np.array(y0, dtype=float, copy=True)
+        if y.shape != (n,):
+            raise ParameterError(f"initial state has shape {y.shape}; expected ({n},) for these ends")
+        Y[0] = y
+    else:
+        done, state, record = resume
+        Y[: state.i_out] = done
+        y = Y[state.i_out - 1].copy()
+    t = float(t_out[state.i_out - 1])
+    fun, jac = sbt.timed_rate(model), sbt.timed_jacobian(model)
+    sbt.warm_up()  # compiles (or loads) the kernels before the clock starts
+    if resume is None:
+        record.append(t, *sbt.record_entry(model, y, fun(t, y)))
+    tracker.on_start(t)
+    start = time.perf_counter()
+    solver = BDF(fun, t, y, float(t_out[-1]), jac=jac, rtol=settings.rtol, atol=settings.atol,
+                 max_step=settings.h_max, first_step=min(settings.h0, float(t_out[-1]) - t))  # fmt: skip
+
+    def partial(status: str, message: str) -> Trajectory:
+        i = state.i_out
+        return Trajectory(t_out[:i].copy(), Y[:i].copy(), t_out, state, _sbt_stats(state, solver), status, message, record)
+
+    while state.i_out < t_out.size:
+        message = solver.step()
+        state.stats[rodas.S_STEPS] += 1
+        if solver.status == "failed" or state.stats[rodas.S_STEPS] >= settings.max_steps:
+            state.wall_s += time.perf_counter() - start
+            why = f"BDF failed: {message}" if solver.status == "failed" else f"the step budget (max_steps={settings.max_steps}) was exhausted"
+            raise SolverFailure(*_failure(partial, FAILED, f"solver failed at t={solver.t:.6g}: {why}"))
+        if record.full:
+            record.grow()
+        record.append(solver.t, *sbt.record_entry(model, solver.y, fun(solver.t, solver.y)))
+        if not np.all(np.isfinite(solver.y)):
+            raise SolverFailure(*_failure(partial, FAILED, f"solver failed at t={solver.t:.6g}: the solution became non-finite"))
+        dense = solver.dense_output()
+        while state.i_out < t_out.size and t_out[state.i_out] <= solver.t:
+            Y[state.i_out] = dense(t_out[state.i_out]) if t_out[state.i_out] < solver.t else solver.y
+            invalid = _validity(Y[state.i_out], settings, grid)
+            if invalid is not None:
+                raise SolverFailure(*_failure(partial, FAILED, f"solver stopped at t={t_out[state.i_out]:.6g}: {invalid}"))
+            state.i_out += 1
+            state.wall_s += time.perf_counter() - start
+            start = time.perf_counter()
+            tracker.on_output(float(t_out[state.i_out - 1]), state.i_out, t_out.size, partial)
+            reason = tracker.should_stop()
+            if reason is not None and state.i_out < t_out.size:
+                raise SolverFailure(*_failure(partial, INTERRUPTED, f"run interrupted at t={t_out[state.i_out - 1]:.6g} ({reason})"))
+        state.h = float(solver.h_abs)
+    state.wall_s += time.perf_counter() - start
+    return Trajectory(t_out.copy(), Y, t_out, state, _sbt_stats(state, solver), record=record)
+
+
+def _sbt_stats(state: StepperState, solver) -> dict[str, object]:
+    """The statistics of an SBT run (keys as :func:`_stats`; counts of this BDF run's own evaluations added to the stored ones)."""
+    st = state.stats
+    st[rodas.S_RHS], st[rodas.S_JAC], st[rodas.S_LU] = solver.nfev, solver.njev, solver.nlu
+    return {
+        "solver_wall_s": state.wall_s, "n_steps": int(st[rodas.S_STEPS]), "n_rejected": 0,
+        "n_rhs_evals": int(solver.nfev), "n_jac_evals": int(solver.njev), "n_lu": int(solver.nlu), "n_solves": 0,
+        "last_step": float(solver.h_abs), "t_reached": float(solver.t), "method": SBT_METHOD,
+    }  # fmt: skip
