@@ -182,6 +182,19 @@ LOAD_HELP = {
 }
 
 
+#: Help of the options of ``run`` for the drag law (docs/theory.md, "Slender-body theory in the integrator");
+#: with --resume the file fixes them.
+HYDRO_HELP = {
+    "hydro": "Drag law: local (the paper's resistive drag gT, gR) or sbt (slender-body theory for the translation, "
+    "8 pi mu = gT (c + 1), c = 2 ln(1/aspect); rotation local); sbt needs free ends, no --temperature and no "
+    "--drag-ratio [default: local].",
+    "aspect": "Aspect ratio radius/length at the middle of the rod, in [1e-06, 0.1]; needs --hydro sbt [default: 0.01].",
+    "radius_profile": "Radius a(u) of --hydro sbt: uniform (a = aspect L) or spheroid (a = 2 aspect sqrt(u (L - u))) "
+    "[default: uniform].",
+}
+FIXED_BY_THE_FILE += tuple(HYDRO_HELP)
+
+
 def _given(ctx: typer.Context, names: tuple[str, ...]) -> list[str]:
     """The options among ``names`` given on the command line (not left at their defaults)."""
     sources = {name: ctx.get_parameter_source(name) for name in names}
@@ -234,6 +247,9 @@ def run(
     tangential_force: Annotated[Optional[str], typer.Option(help=LOAD_HELP["tangential_force"])] = None,
     drag_ratio: Annotated[Optional[float], typer.Option(help=LOAD_HELP["drag_ratio"])] = None,
     rot_drag_ratio: Annotated[Optional[float], typer.Option(help=LOAD_HELP["rot_drag_ratio"])] = None,
+    hydro: Annotated[Optional[str], typer.Option(help=HYDRO_HELP["hydro"])] = None,
+    aspect: Annotated[Optional[float], typer.Option(help=HYDRO_HELP["aspect"])] = None,
+    radius_profile: Annotated[Optional[str], typer.Option(help=HYDRO_HELP["radius_profile"])] = None,
     n: Annotated[int, typer.Option(help="Grid intervals N.")] = 100,
     spacing: Annotated[str, typer.Option(help="Grid spacing: uniform or clustered.")] = "uniform",
     rtol: Annotated[float, typer.Option(help="Relative tolerance.")] = 1e-6,
@@ -311,6 +327,7 @@ def run(
         numbers, profiles = _split_activities(activities, profile or [])
         ends = {"left": left, "right": right, "tip_force": tip_force, "tip_torque": tip_torque, "tip_load": tip_load}
         given = numbers | {k: v for k, v in (ends | {"drag_ratio": drag_ratio, "rot_drag_ratio": rot_drag_ratio}).items() if v is not None}
+        given |= {k: v for k, v in {"hydro": hydro, "aspect": aspect, "radius_profile": radius_profile}.items() if v is not None}
         params = Params.preset(preset, **given) if preset else Params(**given)
         t_end = PRESET_T_END.get(preset, T_END) if t_end is None else t_end
         params = params.replace(temperature=temperature) if temperature > 0.0 else params

@@ -9,8 +9,11 @@ compiled Rosenbrock stepper (:mod:`shapeflow.numerics.rodas`, RODAS5 by default)
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import functools
 import math
+import os
 import time
 from collections.abc import Callable, Iterator
 
@@ -168,7 +171,8 @@ def integrate(
     tracker = tracker_of(progress, checkpoint, checkpoint_every, should_stop, settings.chunk, tracker)
     table = CoefficientTable(params.coefficients(grid.n + 1)) if table is None else table
     if params.hydro == "sbt":
-        return _integrate_sbt(params, grid, y0, t_out, settings, table, resume, tracker)
+        with _one_blas_thread():
+            return _integrate_sbt(params, grid, y0, t_out, settings, table, resume, tracker)
     layout = Layout.of(grid, params)
     n_unknowns = layout.n_unknowns
     Y = np.full((t_out.size, n_unknowns), np.nan)
@@ -293,6 +297,30 @@ def _failure(partial: Callable[[str, str], Trajectory], status: str, message: st
 # ----------------------------------------------------------------------------
 
 SBT_METHOD = "BDF (scipy, orders 1-5, dense output), exact dense Jacobian by complex steps, dense LU"
+#: Thread-count setters of the OpenBLAS builds that numpy and scipy bundle (as threadpoolctl finds them).
+_BLAS_THREADS = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads", "openblas_set_num_threads")
+
+
+@contextlib.contextmanager
+def _one_blas_thread() -> Iterator[None]:
+    """Run the dense LU of the SBT path on one BLAS thread: on the shared 2-core machine a
+    multithreaded OpenBLAS spun on the 174 x 174 solves of N = 30 (solver 16 s against 0.43 s)."""
+    setters, getters = [], []
+    for path in sorted({line.split()[-1] for line in open("/proc/self/maps") if "openblas" in line}) if os.path.exists("/proc/self/maps") else []:
+        lib = ctypes.CDLL(path)
+        for name in _BLAS_THREADS:
+            if hasattr(lib, name) and hasattr(lib, name.replace("set", "get")):
+                setters.append(getattr(lib, name))
+                getters.append(getattr(lib, name.replace("set", "get")))
+                break
+    saved = [get() for get in getters]
+    for set_threads in setters:
+        set_threads(1)
+    try:
+        yield
+    finally:
+        for set_threads, n in zip(setters, saved):
+            set_threads(n)
 
 
 def _integrate_sbt(
