@@ -161,9 +161,11 @@ class Params:
                 raise ParameterError(f"hydro='sbt' with {what}: {why}")
 
     def extensions(self) -> dict[str, float | str]:
-        """The fields beyond the paper's model that differ from their defaults (ends, loads, p, drag ratios)."""
+        """The fields beyond the paper's model that differ from their defaults (ends, loads, p, drag ratios; the drag
+        law's three fields together when it is not the local one)."""
         defaults = {f.name: f.default for f in fields(self) if f.name in EXTENSIONS}
-        return {k: getattr(self, k) for k, d in defaults.items() if getattr(self, k) != d}
+        sbt = self.hydro != "local"  # then all of the drag law's fields: the aspect ratio even at its default
+        return {k: getattr(self, k) for k, d in defaults.items() if getattr(self, k) != d or (sbt and k in HYDRO_FIELDS)}
 
     @property
     def is_paper_rod(self) -> bool:
