@@ -125,7 +125,7 @@ def test_compiled_mobility_is_euclidean_invariant_and_matches_hydro():
     y = _bent_state(grid, twist=0.5)
     n = grid.n
     Q, X, T = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((n, 3))
-    sbt.midpoint_frames(y, m.cf, m.dm, m.ends, Q, X, T)
+    sbt.midpoint_frames(y, m.cf, m.rod.dm, m.rod.ends, Q, X, T)
     np.testing.assert_allclose(np.einsum("kji,kjl->kil", Q, Q), np.broadcast_to(np.eye(3), Q.shape), atol=1e-13)
     G = np.random.default_rng(1).standard_normal((n, 3))
     delta = m.par[0]

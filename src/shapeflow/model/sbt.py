@@ -24,7 +24,7 @@ theory with the paper's perpendicular drag gT and the parallel drag gT (c + 1) /
 with relative corrections O(1/c).
 
 The Jacobian the steppers get is the rod's analytic block-tridiagonal one with that local drag
-(``coef``: the rod's table with those drags), an approximation (the exact one is dense); ``jvp``
+(``rod.coef``: the rod's table with those drags), an approximation (the exact one is dense); ``jvp``
 is exact (complex step through the SBT right-hand side); docs/theory.md gives the measurements.
 """
 
@@ -44,8 +44,8 @@ from shapeflow.model.dynamics import SHAPE_CHANNELS, _node, _to_nodes, midpoint_
 from shapeflow.model.grid import Grid
 from shapeflow.model.hydro import Radius, local_correction, rpy_width
 from shapeflow.model.params import ROW, ParameterError, Params
-from shapeflow.model.rod import STEP, jacobian, jacobian_derivative, record, rod, time_step
-from shapeflow.model.rod import coef_at as _coef_at
+from shapeflow.model import rod as rod_model
+from shapeflow.model.rod import Rod
 
 GT, GTP = ROW["gT"], ROW["gT_par"]
 
@@ -62,29 +62,14 @@ def local_drag_ratio(aspect: float) -> float:
 
 
 class Slender(NamedTuple):
-    """The rod model (:class:`shapeflow.model.rod.Rod`'s fields, ``coef`` the table of the
-    approximate Jacobian: the local drag of SBT's local term) and SBT's data: cf (13, N+1) the
-    same table with the translational drag rows 1 (force densities); corr (2, N) the local
-    correction (c_i, c_tt) of the midpoints; wq (N,) their weights dm [L]; par (2,) the RPY width
-    delta [L] and 1 / (8 pi mu) = 1 / (gT (c + 1)) [L^2 / (T kR_perp)]."""
+    """The rod model ``rod`` (:class:`shapeflow.model.rod.Rod`; its ``coef`` the table of the
+    approximate Jacobian: the local drag of SBT's local term; its workspace ``V`` the midpoint
+    velocities of the last right-hand side) and SBT's data: cf (13, N+1) the same table with the
+    translational drag rows 1 (force densities); corr (2, N) the local correction (c_i, c_tt) of the
+    midpoints; wq (N,) their weights dm [L]; par (2,) the RPY width delta [L] and
+    1 / (8 pi mu) = 1 / (gT (c + 1)) [L^2 / (T kR_perp)]."""
 
-    coef: np.ndarray
-    rows: np.ndarray
-    knots: np.ndarray
-    poly: np.ndarray
-    dm: np.ndarray
-    dn: np.ndarray
-    ends: np.ndarray
-    chan_w: np.ndarray
-    V: np.ndarray
-    B: np.ndarray
-    Vc: np.ndarray
-    yc: np.ndarray
-    fc: np.ndarray
-    Tl: np.ndarray
-    Td: np.ndarray
-    Tu: np.ndarray
-    ys: np.ndarray
+    rod: Rod
     cf: np.ndarray
     corr: np.ndarray
     wq: np.ndarray
@@ -94,7 +79,7 @@ class Slender(NamedTuple):
 
     @property
     def n_blocks(self) -> int:
-        return self.yc.shape[0] // 6
+        return self.rod.n_blocks
 
 
 @functools.cache
@@ -117,14 +102,14 @@ def _check(params: Params, table: CoefficientTable) -> None:
 def slender(table: CoefficientTable, grid: Grid, t: float, params: Params, channels: bool = True) -> Slender:
     """The SBT model of ``grid`` with coefficients ``table`` at time t [T] (``params.hydro`` = 'sbt')."""
     _check(params, table)
-    base = rod(table, grid, t, params, channels)
+    base = rod_model.rod(table, grid, t, params, channels)
     ratio, gT = local_drag_ratio(params.aspect), params.gT
     base.coef[GTP] = ratio * gT  # the approximate Jacobian's local drag
     cf = base.coef.copy()
     cf[GT], cf[GTP] = 1.0, 1.0
     corr, wq, delta = _hydro_data(grid, params.radius_profile, params.aspect)
     par = np.array([delta, 1.0 / (gT * (log_coefficient(params.aspect) + 1.0))])
-    return Slender(*base, cf, corr, wq, par)
+    return Slender(base, cf, corr, wq, par)
 
 
 # ----------------------------------------------------------------------------
@@ -230,26 +215,52 @@ def sbt_midpoint_velocities(y, cf, dm, ends, corr, wq, par, V):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def rhs(m, y, out):
-    sbt_midpoint_velocities(y, m.cf, m.dm, m.ends, m.corr, m.wq, m.par, m.V)
-    rhs_from_velocities(y, m.cf, m.dm, m.dn, m.ends, m.V, out)
+    r = m.rod
+    sbt_midpoint_velocities(y, m.cf, r.dm, r.ends, m.corr, m.wq, m.par, r.V)
+    rhs_from_velocities(y, m.cf, r.dm, r.dn, r.ends, r.V, out)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def set_time(m, t):
-    _coef_at(t, m.coef, m.rows, m.knots, m.poly)
-    _coef_at(t, m.cf, m.rows, m.knots, m.poly)
+    r = m.rod
+    rod_model.coef_at(t, r.coef, r.rows, r.knots, r.poly)
+    rod_model.coef_at(t, m.cf, r.rows, r.knots, r.poly)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def time_step(m):
+    return rod_model.time_step(m.rod)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def jacobian(m, y, lower, diag, upper):
+    """The rod's analytic block-tridiagonal Jacobian with SBT's local drag: an approximation."""
+    rod_model.jacobian(m.rod, y, lower, diag, upper)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def jvp(m, y, w, out):
     """out = J(y) w, exact: a complex step through the SBT right-hand side."""
-    yc, fc = m.yc, m.fc
+    r = m.rod
+    yc, fc = r.yc, r.fc
     for j in range(y.shape[0]):
-        yc[j] = complex(y[j], STEP * w[j])
-    sbt_midpoint_velocities(yc, m.cf, m.dm, m.ends, m.corr, m.wq, m.par, m.Vc)
-    rhs_from_velocities(yc, m.cf, m.dm, m.dn, m.ends, m.Vc, fc)
+        yc[j] = complex(y[j], rod_model.STEP * w[j])
+    sbt_midpoint_velocities(yc, m.cf, r.dm, r.ends, m.corr, m.wq, m.par, r.Vc)
+    rhs_from_velocities(yc, m.cf, r.dm, r.dn, r.ends, r.Vc, fc)
     for j in range(y.shape[0]):
-        out[j] = fc[j].imag / STEP
+        out[j] = fc[j].imag / rod_model.STEP
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def jacobian_derivative(m, y, w, Hl, Hd, Hu):
+    """J'(y)[w] of the approximate Jacobian (tangent vectors of SBT runs are refused upstream)."""
+    rod_model.jacobian_derivative(m.rod, y, w, Hl, Hd, Hu)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def record(m, y, f, rec, q):
+    """The rod's record, from the SBT velocities of the last right-hand side."""
+    rod_model.record(m.rod, y, f, rec, q)
 
 
 interface.implement(
@@ -340,7 +351,7 @@ def model_of(params: Params, grid: Grid) -> Slender:
 
 
 def rate(m: Slender, y: np.ndarray) -> np.ndarray:
-    """dy/dt of the model m at y (6 n_blocks,); m.V ends holding the midpoint velocities."""
+    """dy/dt of the model m at y (6 n_blocks,); m.rod.V ends holding the midpoint velocities."""
     out = np.empty(y.size)
     _rhs_of(m, np.ascontiguousarray(y, dtype=float), out)
     return out
@@ -362,5 +373,5 @@ def node_velocities(y: np.ndarray, coef: np.ndarray, grid: Grid, params: Params)
     for the local drag: midpoint values averaged and extrapolated to the ends)."""
     m = slender(CoefficientTable(coef), grid, 0.0, params, channels=False)
     rate(m, y)
-    V = _to_nodes(m.V, grid)
+    V = _to_nodes(m.rod.V, grid)
     return V[:, :3], V[:, 3:]
