@@ -70,7 +70,7 @@ def _error(y: np.ndarray, ref: np.ndarray) -> float:
     return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
 
 
-def rosenbrock_approximate(n: int, ref: np.ndarray) -> dict[str, object]:
+def rosenbrock_approximate(n: int, ref: np.ndarray | None, t_end: float = T_STRATEGY) -> dict[str, object]:
     """Strategy (a): RODAS5 on the SBT model with its approximate block-tridiagonal Jacobian."""
     grid = sf.Grid(n)
     m = sbt.model_of(_params(), grid)
@@ -81,14 +81,14 @@ def rosenbrock_approximate(n: int, ref: np.ndarray) -> dict[str, object]:
     status = rodas.PAUSED
     while status == rodas.PAUSED and time.perf_counter() - start < WALL_LIMIT:
         status, t, h = rodas.advance(
-            m, y, f, t, h, T_STRATEGY, 1e-6, 1e-9, math.inf, 1e-14, 10**9, stats, ctrl, *StepRecord(0).buffers(),
+            m, y, f, t, h, t_end, 1e-6, 1e-9, math.inf, 1e-14, 10**9, stats, ctrl, *StepRecord(0).buffers(),
             np.empty((0, y.size)), False, 200, *_method(rodas.RODAS5),
         )  # fmt: skip
     wall = time.perf_counter() - start
     return {
         "strategy": "(a) RODAS5, local block-tridiagonal Jacobian", "n": n, "t_reached": t, "wall_s": wall,
         "steps": int(stats[rodas.S_STEPS]), "rejected": int(stats[rodas.S_REJECT]), "mean_step": t / max(1, int(stats[rodas.S_STEPS])),
-        "error": _error(y, ref) if status == rodas.OK else None,
+        "error": _error(y, ref) if status == rodas.OK and ref is not None else None,
     }  # fmt: skip
 
 
@@ -151,6 +151,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     sbt.warm_up()
+    rosenbrock_approximate(8, None, 1e-6)  # compiles (or loads) RODAS5 for the SBT model
     strategies = []
     print(f"1. Jacobian strategies, U-shape from t = 0 to {T_STRATEGY:g}, aspect {ASPECT:g} (error: max |Pi - Pi_ref| / max |Pi_ref|)")
     print(f"{'strategy':>48s} {'N':>4s} {'t reached':>10s} {'steps':>8s} {'mean step':>10s} {'wall s':>8s} {'error':>9s}")

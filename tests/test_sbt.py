@@ -179,7 +179,7 @@ def test_u_shape_speed_converges_with_n():
 
 def _run(*args: str, cwd) -> subprocess.CompletedProcess:
     env = dict(os.environ)
-    return subprocess.run([sys.executable, "-m", "shapeflow", *args], capture_output=True, text=True, cwd=cwd, env=env, timeout=600)
+    return subprocess.run([sys.executable, "-m", "shapeflow", *args], capture_output=True, text=True, cwd=cwd, env=env, timeout=600, check=False)
 
 
 def test_cli_runs_sbt(tmp_path):

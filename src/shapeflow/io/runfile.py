@@ -42,8 +42,8 @@ import numpy as np
 import xarray as xr
 
 from shapeflow._version import __version__
-from shapeflow.model.coefficients import Profiles, set_row
 from shapeflow.model import sbt
+from shapeflow.model.coefficients import Profiles, set_row
 from shapeflow.model.dynamics import node_velocities
 from shapeflow.model.ends import Layout, end_table
 from shapeflow.model.grid import Grid

@@ -151,8 +151,10 @@ class Params:
             "temperature > 0": (self.temperature > 0.0, "the thermal noise of SBT (covariance 2 kB T times the mobility) is not implemented"),
             f"left={self.left!r}, right={self.right!r}": (
                 self.left != "free" or self.right != "free",
-                "a clamp or hinge holds the rod by a reaction force at the end, a point force on the fluid that the "
-                "discretised mobility does not carry; SBT needs free ends (tip loads at a free end are allowed)",
+                (
+                    "a clamp or hinge holds the rod by a reaction force at the end, a point force on the fluid that the "
+                    "discretised mobility does not carry; SBT needs free ends (tip loads at a free end are allowed)"
+                ),
             ),
             f"drag_ratio={self.drag_ratio}": (self.drag_ratio != 1.0, "SBT sets the translational drag and its anisotropy"),
         }

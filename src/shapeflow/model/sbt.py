@@ -24,8 +24,11 @@ theory with the paper's perpendicular drag gT and the parallel drag gT (c + 1) /
 with relative corrections O(1/c).
 
 The Jacobian the steppers get is the rod's analytic block-tridiagonal one with that local drag
-(``rod.coef``: the rod's table with those drags), an approximation (the exact one is dense); ``jvp``
-is exact (complex step through the SBT right-hand side); docs/theory.md gives the measurements.
+(``rod.coef``: the rod's table with those drags), an approximation (the exact one is dense), so any
+stepper of :mod:`shapeflow.numerics.rodas` runs the model; ``jvp`` is exact (complex step through the
+SBT right-hand side), and so is the dense Jacobian of :func:`timed_jacobian`, which runs use
+(:func:`shapeflow.solve.integrate.integrate`: BDF; RODAS5's steps collapse with the approximate one,
+docs/theory.md gives the measurements).
 """
 
 from __future__ import annotations
@@ -39,12 +42,18 @@ import numpy as np
 from numba import njit
 
 from shapeflow.model import interface
+from shapeflow.model import rod as rod_model
 from shapeflow.model.coefficients import CoefficientTable
-from shapeflow.model.dynamics import SHAPE_CHANNELS, _node, _to_nodes, midpoint_velocities, rhs_from_velocities
+from shapeflow.model.dynamics import (
+    SHAPE_CHANNELS,
+    _node,
+    _to_nodes,
+    midpoint_velocities,
+    rhs_from_velocities,
+)
 from shapeflow.model.grid import Grid
 from shapeflow.model.hydro import Radius, local_correction, rpy_width
 from shapeflow.model.params import ROW, ParameterError, Params
-from shapeflow.model import rod as rod_model
 from shapeflow.model.rod import Rod
 
 GT, GTP = ROW["gT"], ROW["gT_par"]

@@ -13,12 +13,13 @@ import contextlib
 import ctypes
 import functools
 import math
-import os
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import numpy as np
 
+from shapeflow.model import sbt
 from shapeflow.model.coefficients import CoefficientTable, Profiles
 from shapeflow.model.dynamics import (
     SHAPE_CHANNELS,
@@ -28,7 +29,6 @@ from shapeflow.model.dynamics import (
     shape_channels_into,
 )
 from shapeflow.model.ends import PAPER_ENDS, Layout, end_table
-from shapeflow.model import sbt
 from shapeflow.model.grid import Grid
 from shapeflow.model.params import ParameterError, Params
 from shapeflow.model.rod import StepRecord, rod
@@ -163,7 +163,8 @@ def integrate(
     ``checkpoint_every`` [T] and should_stop() -> reason or None are adapted to trackers
     (:func:`shapeflow.solve.tracking.tracker_of`) and join ``tracker``. Raises
     :class:`SolverFailure` (carrying the partial trajectory) when the stepper fails, the state
-    leaves the model's validity, or the run is stopped.
+    leaves the model's validity, or the run is stopped. With ``params.hydro == 'sbt'`` the run is
+    scipy's BDF with the exact dense Jacobian instead (:func:`_integrate_sbt`).
     """
     t_out = np.asarray(t_out, dtype=float)
     if t_out.ndim != 1 or t_out.size < 2 or np.any(np.diff(t_out) <= 0):
@@ -306,7 +307,9 @@ def _one_blas_thread() -> Iterator[None]:
     """Run the dense LU of the SBT path on one BLAS thread: on the shared 2-core machine a
     multithreaded OpenBLAS spun on the 174 x 174 solves of N = 30 (solver 16 s against 0.43 s)."""
     setters, getters = [], []
-    for path in sorted({line.split()[-1] for line in open("/proc/self/maps") if "openblas" in line}) if os.path.exists("/proc/self/maps") else []:
+    maps = Path("/proc/self/maps")
+    loaded = {line.split()[-1] for line in maps.read_text().splitlines() if "openblas" in line} if maps.exists() else set()
+    for path in sorted(loaded):
         lib = ctypes.CDLL(path)
         for name in _BLAS_THREADS:
             if hasattr(lib, name) and hasattr(lib, name.replace("set", "get")):
@@ -371,8 +374,6 @@ def _integrate_sbt(
             state.wall_s += time.perf_counter() - start
             why = f"BDF failed: {message}" if solver.status == "failed" else f"the step budget (max_steps={settings.max_steps}) was exhausted"
             raise SolverFailure(*_failure(partial, FAILED, f"solver failed at t={solver.t:.6g}: {why}"))
-        if record.full:
-            record.grow()
         record.append(solver.t, *sbt.record_entry(model, solver.y, fun(solver.t, solver.y)))
         if not np.all(np.isfinite(solver.y)):
             raise SolverFailure(*_failure(partial, FAILED, f"solver failed at t={solver.t:.6g}: the solution became non-finite"))
