@@ -5,14 +5,16 @@ in the integrator"): the Jacobian strategy, the U-shape against the local drag, 
    T_STRATEGY, N = 50, 100, 200, each against a tight reference (BDF, rtol 1e-10, atol 1e-13):
    (a) RODAS5 with the rod's block-tridiagonal Jacobian of the local drag with SBT's ln
    coefficients (the model's own ``jacobian``), stopped after WALL_LIMIT s; (b) BDF (scipy) with
-   the exact dense Jacobian (complex steps) and a dense LU, the package's path for hydro='sbt'.
+   the dense Jacobian (forward differences, the package's path for hydro='sbt') and a dense LU;
+   (b') the same with the exact dense Jacobian by complex steps.
    Strategy (c), GMRES on J v preconditioned by the local block solve, is not measured: each
    iteration costs one complex-step J v, about two SBT right-hand sides (its O(N^2) mobility sum),
    and (a) shows that the local solve is a poor approximation of the SBT stiffness.
 2. The U-shape with SBT at N = 100 to t = 0.5 against the local-drag run (RODAS5), medians of
    interleaved repeats of the solver's wall time (``solver_wall_s``, compilation excluded).
-3. Cost per step of the SBT path and of its parts (one right-hand side, one dense Jacobian, one
-   dense LU) for N = 50 to 400 (U-shape to T_COST), with the growth exponents.
+3. Cost per step of the SBT path and of its parts (one right-hand side, one difference Jacobian,
+   one exact complex-step Jacobian, one dense LU) for N = 50 to 400 (U-shape to T_COST), with the
+   growth exponents.
 
 BLAS runs on one thread (the package's SBT path sets it; here too, for the parts). The machine is
 shared by several sessions (2 cores): ratios in one run are meaningful, absolute times less so.
@@ -59,7 +61,7 @@ def _params() -> sf.Params:
 
 
 def _final(n: int, t_end: float, rtol: float, atol: float) -> tuple[np.ndarray, dict]:
-    """The SBT path (BDF, exact dense Jacobian) from the paper's initial condition: final state and stats."""
+    """The SBT path (BDF, dense difference Jacobian) from the paper's initial condition: final state and stats."""
     ds = sf.simulate(_params(), t_end, n_out=1, grid=sf.Grid(n), settings=SolverSettings(rtol=rtol, atol=atol))
     return ds["state"].values.copy(), {k[5:]: ds.attrs[k] for k in ds.attrs if k.startswith("stat_")}
 
@@ -92,14 +94,25 @@ def rosenbrock_approximate(n: int, ref: np.ndarray | None, t_end: float = T_STRA
     }  # fmt: skip
 
 
-def bdf_dense(n: int, ref: np.ndarray) -> dict[str, object]:
-    """Strategy (b): the package's SBT path at rtol 1e-6, atol 1e-9."""
-    y, st = _final(n, T_STRATEGY, 1e-6, 1e-9)
+def bdf_dense(n: int, ref: np.ndarray, exact: bool = False) -> dict[str, object]:
+    """Strategy (b): the package's SBT path at rtol 1e-6, atol 1e-9; (b') with the exact Jacobian."""
+    if exact:
+        difference, sbt.timed_jacobian = sbt.timed_jacobian, _exact_jacobian
+    try:
+        y, st = _final(n, T_STRATEGY, 1e-6, 1e-9)
+    finally:
+        if exact:
+            sbt.timed_jacobian = difference
     return {
-        "strategy": "(b) BDF, exact dense Jacobian, dense LU", "n": n, "t_reached": T_STRATEGY, "wall_s": st["solver_wall_s"],
+        "strategy": "(b') BDF, exact dense Jacobian (complex steps)" if exact else "(b) BDF, dense Jacobian (differences)", "n": n, "t_reached": T_STRATEGY, "wall_s": st["solver_wall_s"],
         "steps": st["n_steps"], "jacobians": st["n_jac_evals"], "lu": st["n_lu"], "mean_step": T_STRATEGY / st["n_steps"],
         "error": _error(y, ref),
     }  # fmt: skip
+
+
+def _exact_jacobian(m: sbt.Slender):
+    """The exact complex-step Jacobian J(t, y) of the model m (autonomous runs)."""
+    return lambda t, y: sbt._dense_jacobian(m, y)
 
 
 def u_shape(repeats: int) -> dict[str, object]:
@@ -133,10 +146,11 @@ def cost(n: int) -> dict[str, float]:
     J = sbt.timed_jacobian(m)
     rhs_ms = 1e3 * _timed(lambda: [sbt.rate(m, y) for _ in range(10)]) / 10
     jac_ms = 1e3 * _timed(lambda: J(0.0, y), 1 if n >= 400 else 3)
+    exact_ms = 1e3 * _timed(lambda: sbt._dense_jacobian(m, y), 1)
     A = np.eye(y.size) - 1e-4 * J(0.0, y)
     lu_ms = 1e3 * _timed(lambda: scipy.linalg.lu_factor(A), 1 if n >= 400 else 3)
     _, st = _final(n, T_COST, 1e-6, 1e-9)
-    return {"n": n, "unknowns": y.size, "rhs_ms": rhs_ms, "jacobian_ms": jac_ms, "lu_ms": lu_ms, "steps": st["n_steps"],
+    return {"n": n, "unknowns": y.size, "rhs_ms": rhs_ms, "jacobian_ms": jac_ms, "exact_jacobian_ms": exact_ms, "lu_ms": lu_ms, "steps": st["n_steps"],
             "jacobians": st["n_jac_evals"], "lu": st["n_lu"], "wall_s": st["solver_wall_s"],
             "per_step_ms": 1e3 * st["solver_wall_s"] / st["n_steps"]}  # fmt: skip
 
@@ -157,7 +171,7 @@ def main() -> None:
     print(f"{'strategy':>48s} {'N':>4s} {'t reached':>10s} {'steps':>8s} {'mean step':>10s} {'wall s':>8s} {'error':>9s}")
     for n in STRATEGY_SIZES:
         ref, _ = _final(n, T_STRATEGY, 1e-10, 1e-13)
-        for row in (rosenbrock_approximate(n, ref), bdf_dense(n, ref)):
+        for row in (rosenbrock_approximate(n, ref), bdf_dense(n, ref), bdf_dense(n, ref, exact=True)):
             strategies.append(row)
             err = "-" if row["error"] is None else f"{row['error']:.2e}"
             print(f"{row['strategy']:>48s} {n:4d} {row['t_reached']:10.3g} {row['steps']:8d} {row['mean_step']:10.2e} {row['wall_s']:8.2f} {err:>9s}", flush=True)
@@ -167,18 +181,21 @@ def main() -> None:
           f"SBT (BDF): {race['median_s']['sbt']:.3f} s, {race['steps']['sbt']} steps; ratio {race['ratio']:.1f} (goal: < 10)")  # fmt: skip
     print(f"\n3. Cost of the SBT path, U-shape to t = {T_COST:g}")
     rows = [cost(n) for n in COST_SIZES]
-    for key in ("rhs_ms", "jacobian_ms", "lu_ms", "per_step_ms"):
+    for key in ("rhs_ms", "jacobian_ms", "exact_jacobian_ms", "lu_ms", "per_step_ms"):
         for r, e in zip(rows, _exponents(rows, key)):
             r[f"{key}_exponent"] = e
-    print(f"{'N':>4s} {'unknowns':>8s} {'rhs ms':>8s} {'jac ms':>9s} {'LU ms':>8s} {'steps':>6s} {'jacs':>5s} {'LUs':>5s} {'ms/step':>8s} {'exp':>5s}")
+    print(f"{'N':>4s} {'unknowns':>8s} {'rhs ms':>8s} {'jac ms':>9s} {'exact ms':>9s} {'LU ms':>8s} {'steps':>6s} {'jacs':>5s} {'LUs':>5s} {'ms/step':>8s} {'exp':>5s}")
     for r in rows:
         e = r["per_step_ms_exponent"]
-        print(f"{r['n']:4d} {r['unknowns']:8d} {r['rhs_ms']:8.3f} {r['jacobian_ms']:9.1f} {r['lu_ms']:8.2f} {r['steps']:6d} "
+        print(f"{r['n']:4d} {r['unknowns']:8d} {r['rhs_ms']:8.3f} {r['jacobian_ms']:9.1f} {r['exact_jacobian_ms']:9.1f} {r['lu_ms']:8.2f} {r['steps']:6d} "
               f"{r['jacobians']:5d} {r['lu']:5d} {r['per_step_ms']:8.2f} {'-' if e is None else f'{e:5.2f}'}")  # fmt: skip
     out = Path(__file__).parent / "results" / "sbt.json"
     out.write_text(json.dumps({
-        "machine": f"{platform.node()} ({platform.machine()}), shared by several sessions, 2 cores, BLAS on one thread",
-        "aspect": ASPECT, "strategies": strategies, "u_shape": race, "cost": rows,
+        "machine": {"host": platform.node(), "cpu": platform.machine(), "cores": os.cpu_count(), "blas_threads": 1,
+                    "note": "shared by several sessions"},
+        "aspect": ASPECT, "t_strategy": T_STRATEGY, "t_cost": T_COST,
+        "strategies": {f"{r['strategy'].split()[0]} N = {r['n']}": r for r in strategies}, "u_shape": race,
+        "cost": {f"N = {r['n']}": r for r in rows},
     }, indent=1))  # fmt: skip
     print(f"\nwrote {out}")
 

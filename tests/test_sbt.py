@@ -159,6 +159,8 @@ def test_jvp_is_the_derivative_of_the_rhs():
     e = 1e-6
     fd = (sbt.rate(m, y + e * w) - sbt.rate(m, y - e * w)) / (2 * e)
     np.testing.assert_allclose(J @ w, fd, rtol=0, atol=1e-6 * np.abs(fd).max())
+    difference = sbt.timed_jacobian(m)(0.0, y)  # the runs' Jacobian
+    assert np.linalg.norm(difference - J) < 1e-5 * np.linalg.norm(J)
 
 
 def test_u_shape_speed_converges_with_n():

@@ -26,9 +26,9 @@ with relative corrections O(1/c).
 The Jacobian the steppers get is the rod's analytic block-tridiagonal one with that local drag
 (``rod.coef``: the rod's table with those drags), an approximation (the exact one is dense), so any
 stepper of :mod:`shapeflow.numerics.rodas` runs the model; ``jvp`` is exact (complex step through the
-SBT right-hand side), and so is the dense Jacobian of :func:`timed_jacobian`, which runs use
-(:func:`shapeflow.solve.integrate.integrate`: BDF; RODAS5's steps collapse with the approximate one,
-docs/theory.md gives the measurements).
+SBT right-hand side), and so is the dense one of :func:`jacobian_dense` (the linearisation); runs use
+the dense difference Jacobian of :func:`timed_jacobian` (:func:`shapeflow.solve.integrate.integrate`:
+BDF; RODAS5's steps collapse with the approximate one; docs/theory.md gives the measurements).
 """
 
 from __future__ import annotations
@@ -314,13 +314,27 @@ def timed_rate(m: Slender) -> Callable[[float, np.ndarray], np.ndarray]:
     return f
 
 
+#: Relative step of the difference Jacobian, and the floor of |y_j| it scales with (strains ~1e-4, Pi ~1).
+DIFFERENCE_STEP, DIFFERENCE_FLOOR = 1e-7, 1e-3
+
+
 def timed_jacobian(m: Slender) -> Callable[[float, np.ndarray], np.ndarray]:
-    """J(t, y): the exact dense Jacobian (n, n) of the model m at time t, column by column by
-    complex steps (n right-hand sides: O(N^3))."""
+    """J(t, y): the dense Jacobian (n, n) of the model m at time t by forward differences of the
+    real right-hand side (n + 1 of them, O(N^3)), the runs' Jacobian: BDF's Newton iterations took
+    the same steps and Jacobians with it as with the exact complex-step one (U-shape, N = 100,
+    final states within 1.2e-9) in half the time, a complex SBT right-hand side costing ~6 real ones."""
 
     def J(t: float, y: np.ndarray) -> np.ndarray:
         _set_time_of(m, t)
-        return _dense_jacobian(m, y)
+        y = np.ascontiguousarray(y, dtype=float)
+        f0 = rate(m, y)
+        out, yp = np.empty((y.size, y.size)), y.copy()
+        for j in range(y.size):
+            step = DIFFERENCE_STEP * max(abs(y[j]), DIFFERENCE_FLOOR)
+            yp[j] = y[j] + step
+            out[:, j] = (rate(m, yp) - f0) / (yp[j] - y[j])
+            yp[j] = y[j]
+        return out
 
     return J
 

@@ -164,7 +164,7 @@ def integrate(
     (:func:`shapeflow.solve.tracking.tracker_of`) and join ``tracker``. Raises
     :class:`SolverFailure` (carrying the partial trajectory) when the stepper fails, the state
     leaves the model's validity, or the run is stopped. With ``params.hydro == 'sbt'`` the run is
-    scipy's BDF with the exact dense Jacobian instead (:func:`_integrate_sbt`).
+    scipy's BDF with a dense Jacobian instead (:func:`_integrate_sbt`).
     """
     t_out = np.asarray(t_out, dtype=float)
     if t_out.ndim != 1 or t_out.size < 2 or np.any(np.diff(t_out) <= 0):
@@ -293,11 +293,11 @@ def _failure(partial: Callable[[str, str], Trajectory], status: str, message: st
 
 # ----------------------------------------------------------------------------
 # Slender-body drag (docs/theory.md, "Slender-body theory in the integrator"): the
-# mobility couples all nodes, so the exact Jacobian is dense; BDF reuses it over many
+# mobility couples all nodes, so the Jacobian is dense; BDF reuses it over many
 # steps, which a Rosenbrock method (a fresh exact Jacobian every step) cannot.
 # ----------------------------------------------------------------------------
 
-SBT_METHOD = "BDF (scipy, orders 1-5, dense output), exact dense Jacobian by complex steps, dense LU"
+SBT_METHOD = "BDF (scipy, orders 1-5, dense output), dense Jacobian by forward differences, dense LU"
 #: Thread-count setters of the OpenBLAS builds that numpy and scipy bundle (as threadpoolctl finds them).
 _BLAS_THREADS = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads", "openblas_set_num_threads")
 
@@ -337,7 +337,7 @@ def _integrate_sbt(
     tracker: Tracker,
 ) -> Trajectory:
     """:func:`integrate` for ``params.hydro == 'sbt'``: scipy's BDF on the model of
-    :mod:`shapeflow.model.sbt` with its exact dense Jacobian, frames from BDF's dense output, the
+    :mod:`shapeflow.model.sbt` with its dense difference Jacobian (:func:`shapeflow.model.sbt.timed_jacobian`), frames from BDF's dense output, the
     step record after every accepted step. A resumed run restarts BDF at its last frame."""
     from scipy.integrate import BDF
 

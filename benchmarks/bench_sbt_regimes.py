@@ -9,7 +9,7 @@ The Hopf point: the straight rod's SBT mobility is a fixed matrix, so the linear
 exact dense Jacobian of the SBT right-hand side at y = 0 (:func:`shapeflow.model.sbt.jacobian_dense`),
 whose eigenvalues are computed densely; for the local drags, the analytic Jacobian.
 
-Run: PYTHONPATH=src python benchmarks/sbt_regimes.py [--n 50 100]; prints a markdown table and
+Run: PYTHONPATH=src python benchmarks/bench_sbt_regimes.py [--n 50 100]; prints a markdown table and
 writes benchmarks/results/sbt_regimes.json.
 """
 
