@@ -322,7 +322,7 @@ def timed_jacobian(m: Slender) -> Callable[[float, np.ndarray], np.ndarray]:
     """J(t, y): the dense Jacobian (n, n) of the model m at time t by forward differences of the
     real right-hand side (n + 1 of them, O(N^3)), the runs' Jacobian: BDF's Newton iterations took
     the same steps and Jacobians with it as with the exact complex-step one (U-shape, N = 100,
-    final states within 1.2e-9) in half the time, a complex SBT right-hand side costing ~6 real ones."""
+    final states within 1.2e-9) in half the time, a complex SBT right-hand side costing ~8 real ones."""
 
     def J(t: float, y: np.ndarray) -> np.ndarray:
         _set_time_of(m, t)
