@@ -29,10 +29,13 @@ def kappa_rate(ds: xr.Dataset, t_index: slice | int = slice(None)) -> np.ndarray
     h = ds["h"].values[frames]
     Pi = ds["Pi"].values[frames]
     out = np.zeros(Pi.shape[:2])
-    evaluate = rhs_numpy if frames.size <= NUMPY_FRAMES else rhs
+    evaluate = rhs_numpy if frames.size <= NUMPY_FRAMES and not layout.base else rhs  # fields: compiled only
     for k, frame in enumerate(frames):
         coef = coefficients_of(ds, int(frame))
-        rate = evaluate(pack(h[k], Pi[k], grid, params), coef, grid.dm, grid.dn, layout.ends).reshape(-1, 6)[:, 4:6]
+        y = pack(h[k], Pi[k], grid, params)
+        if layout.base:  # the stored base frame (flows, gravity)
+            y[0:3], y[3:6] = ds["base_r"].values[frame], ds["base_theta"].values[frame]
+        rate = layout.shape_part(evaluate(y, coef, grid.dm, grid.dn, layout.ends)).reshape(-1, 6)[:, 4:6]
         p = Pi[k, nodes, 1:3]
         kap = np.hypot(p[:, 0], p[:, 1])
         proj = np.einsum("ij,ij->i", p, rate) / np.where(kap > 0, kap, 1.0)

@@ -39,7 +39,7 @@ from shapeflow.io.runfile import params_of
 from shapeflow.model.grid import trapezoid_weights
 from shapeflow.model.params import ParameterError
 from shapeflow.numerics.interpolation import cubic_interpolation_matrix
-from shapeflow.numerics.se3 import bracket, compose, se3_exp, so3_log
+from shapeflow.numerics.se3 import bracket, compose, se3_exp, so3_exp, so3_log
 
 SCHEMES = ("magnus4", "lie-euler")
 
@@ -149,7 +149,14 @@ def integrate_phi(
     steps = t if t_base is None else np.union1d(t, t_base[(t_base > t[0]) & (t_base < t[-1])])
     R_steps, r_steps = _accumulate(pose.R, pose.r, _increments(steps, velocity, scheme))
     saved = np.searchsorted(steps, t)
-    R_base, r_base = R_steps[saved], r_steps[saved]
+    return along_u(R_steps[saved], r_steps[saved], u, h, Pi, scheme)
+
+
+def along_u(
+    R_base: np.ndarray, r_base: np.ndarray, u: np.ndarray, h: np.ndarray, Pi: np.ndarray, scheme: str = "magnus4"
+) -> tuple[np.ndarray, np.ndarray]:
+    """phi(t, u) (R (n_t, N+1, 3, 3), r (n_t, N+1, 3)) from phi(t, 0) = (R_base (n_t, 3, 3), r_base
+    (n_t, 3)) and the node fields h, Pi (n_t, N+1, 3) on the grid u (N+1,), by ``scheme``."""
     E = np.concatenate([h, Pi], axis=-1)
 
     def strain(points: np.ndarray) -> np.ndarray:
@@ -157,6 +164,20 @@ def integrate_phi(
 
     R, r = _accumulate(R_base, r_base, np.moveaxis(_increments(u, strain, scheme), 1, 0))
     return np.moveaxis(R, 0, 1), np.moveaxis(r, 0, 1)
+
+
+def base_frame_pose(ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray]:
+    """phi(t, 0) (R (n_t, 3, 3), r (n_t, 3)) of a run whose state holds the base frame (flows,
+    gravity: ``base_r``, ``base_theta``, the first cell's midpoint pose): that pose moved back
+    half a cell, by exp of the strain at the quarter point (second order, as the model's kernels)."""
+    u = ds["u"].values
+    dims = ("t", "u", "component")
+    E = np.concatenate([ds["h"].transpose(*dims).values[:, :2], ds["Pi"].transpose(*dims).values[:, :2]], axis=-1)
+    xi = (0.75 * E[:, 0] + 0.25 * E[:, 1]) * (0.5 * (u[1] - u[0]))
+    dR, dr = se3_exp(xi)  # the half cell: phi(t, 0)^-1 phi(t, cell 0)
+    Rc = so3_exp(ds["base_theta"].values)
+    R0 = Rc @ np.swapaxes(dR, -1, -2)
+    return R0, ds["base_r"].values - np.einsum("tij,tj->ti", R0, dr)
 
 
 def anchor(R: np.ndarray, r: np.ndarray, left: str = "free", right: str = "free") -> tuple[np.ndarray, np.ndarray]:
@@ -229,8 +250,13 @@ def reconstruct_dataset(
     """
     if ds.sizes["t"] < 2:
         raise ParameterError("reconstruction needs at least two saved times")
-    pose = Pose() if pose is None else pose
     dims = ("t", "u", "component")
+    if "base_theta" in ds and pose is None and V0 is None:  # the solver's own lab pose
+        R, r = along_u(*base_frame_pose(ds), ds["u"].values, ds["h"].transpose(*dims).values, ds["Pi"].transpose(*dims).values, scheme)
+        out = _with_rod(ds, R, r)
+        out.attrs.update(reconstruction_scheme=scheme, reconstruction_V0="the state's base frame (first cell)", reconstruction_anchor="none")
+        return out
+    pose = Pose() if pose is None else pose
     R, r = integrate_phi(
         ds["t"].values,
         ds["u"].values,
@@ -244,10 +270,7 @@ def reconstruct_dataset(
     left, right = end_conditions(ds)
     R, r = anchor(R, r, left, right)
     kind, node = anchor_end(left, right)
-    out = ds.assign_coords(xyz=["x", "y", "z"], director=[1, 2, 3]).assign(
-        r=(("t", "u", "xyz"), r, {"long_name": "centreline r (lab components)", "units": "L"}),
-        frames=(("t", "u", "director", "xyz"), np.swapaxes(R, -1, -2), {"long_name": "directors e_i (lab components)", "units": "1"}),
-    )
+    out = _with_rod(ds, R, r)
     out.attrs.update(
         reconstruction_scheme=scheme,
         reconstruction_V0="user" if V0 is not None else "cubic spline of saved v, Omega at u = 0",
@@ -256,6 +279,14 @@ def reconstruct_dataset(
         reconstruction_anchor="none" if kind == "free" else f"u = {'0' if node == 0 else 'L'} ({kind})",
     )
     return out
+
+
+def _with_rod(ds: xr.Dataset, R: np.ndarray, r: np.ndarray) -> xr.Dataset:
+    """ds with ``r`` (t, u, xyz) and ``frames`` (t, u, director, xyz) from R, r of :func:`along_u`."""
+    return ds.assign_coords(xyz=["x", "y", "z"], director=[1, 2, 3]).assign(
+        r=(("t", "u", "xyz"), r, {"long_name": "centreline r (lab components)", "units": "L"}),
+        frames=(("t", "u", "director", "xyz"), np.swapaxes(R, -1, -2), {"long_name": "directors e_i (lab components)", "units": "1"}),
+    )
 
 
 # ----------------------------------------------------------------------------

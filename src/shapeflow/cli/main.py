@@ -158,7 +158,7 @@ def _split_activities(activities: dict[str, str | None], profile: list[str]) -> 
 FIXED_BY_THE_FILE = (
     "preset", "alpha", "beta", "delta", "eps", "profile", "n", "spacing", "rtol", "atol", "method",
     "n_out", "dt_out", "ic", "seed", "max_steps", "temperature", "left", "right", "tip_force", "tip_torque",
-    "tip_load", "tangential_force", "drag_ratio", "rot_drag_ratio",
+    "tip_load", "tangential_force", "drag_ratio", "rot_drag_ratio", "flow", "gravity",
 )  # fmt: skip
 
 #: Help of the options of ``run`` for the ends, the tip loads and the drag anisotropy
@@ -179,7 +179,37 @@ LOAD_HELP = {
     "drag_ratio": "g_par/g_perp of the translational drag (> 0; 1: isotropic, the paper's; 0.5: resistive force "
     "theory) [default: 1, or the preset's].",
     "rot_drag_ratio": "g_par/g_perp of the rotational drag (> 0; 1: isotropic, the paper's) [default: 1, or the preset's].",
+    "flow": "Background flow u(x) = G x in the lab [1/T] (docs: theory, Flows and gravity): shear:RATE "
+    "(u = RATE y e_x, vorticity -RATE e_z), extension:RATE (planar: u = RATE (x, -y, 0), stretching along x, "
+    "compressing along y for RATE > 0) or nine numbers \"G11 G12 ... G33\" row by row (trace 0). The rod's first "
+    "cell starts at the origin along x [default: none].",
+    "gravity": "Uniform body force density \"gx gy gz\" in the lab [kR_perp/L^3] (force per length) [default: none].",
 }
+
+#: Named background flows of ``--flow KIND:RATE``: G (row by row) per unit rate.
+FLOWS = {"shear": (0, 1, 0, 0, 0, 0, 0, 0, 0), "extension": (1, 0, 0, 0, -1, 0, 0, 0, 0)}
+
+
+def _numbers(option: str, text: str, size: int) -> tuple[float, ...]:
+    """``size`` finite numbers separated by spaces or commas, or ParameterError naming ``option``."""
+    try:
+        values = tuple(float(x) for x in text.replace(",", " ").split())
+    except ValueError:
+        values = ()
+    if len(values) != size or not all(math.isfinite(x) for x in values):
+        raise ParameterError(f"{option} {text!r}: {size} finite number{'s' if size > 1 else ''} required")
+    return values
+
+
+def parse_flow(text: str) -> tuple[float, ...]:
+    """The velocity gradient (9,) of ``--flow``: shear:RATE, extension:RATE or nine numbers."""
+    kind, colon, rate = text.partition(":")
+    if not colon:
+        return _numbers("--flow", text, 9)
+    if kind.strip() not in FLOWS:
+        raise ParameterError(f"--flow {text!r}: allowed: {', '.join(f'{k}:RATE' for k in FLOWS)} or nine numbers G11 ... G33")
+    (value,) = _numbers(f"--flow {kind}:RATE", rate, 1)
+    return tuple(value * g for g in FLOWS[kind.strip()])
 
 
 #: Help of the options of ``run`` for the drag law (docs/theory.md, "Slender-body theory in the integrator");
@@ -250,6 +280,8 @@ def run(
     hydro: Annotated[Optional[str], typer.Option(help=HYDRO_HELP["hydro"])] = None,
     aspect: Annotated[Optional[float], typer.Option(help=HYDRO_HELP["aspect"])] = None,
     radius_profile: Annotated[Optional[str], typer.Option(help=HYDRO_HELP["radius_profile"])] = None,
+    flow: Annotated[Optional[str], typer.Option(help=LOAD_HELP["flow"])] = None,
+    gravity: Annotated[Optional[str], typer.Option(help=LOAD_HELP["gravity"])] = None,
     n: Annotated[int, typer.Option(help="Grid intervals N.")] = 100,
     spacing: Annotated[str, typer.Option(help="Grid spacing: uniform or clustered.")] = "uniform",
     rtol: Annotated[float, typer.Option(help="Relative tolerance.")] = 1e-6,
@@ -326,7 +358,8 @@ def run(
         activities = {"alpha": alpha, "beta": beta, "delta": delta, "eps": eps, "p": tangential_force}
         numbers, profiles = _split_activities(activities, profile or [])
         ends = {"left": left, "right": right, "tip_force": tip_force, "tip_torque": tip_torque, "tip_load": tip_load}
-        given = numbers | {k: v for k, v in (ends | {"drag_ratio": drag_ratio, "rot_drag_ratio": rot_drag_ratio}).items() if v is not None}
+        fields = {"flow": None if flow is None else parse_flow(flow), "gravity": None if gravity is None else _numbers("--gravity", gravity, 3)}
+        given = numbers | {k: v for k, v in (ends | {"drag_ratio": drag_ratio, "rot_drag_ratio": rot_drag_ratio} | fields).items() if v is not None}
         given |= {k: v for k, v in {"hydro": hydro, "aspect": aspect, "radius_profile": radius_profile}.items() if v is not None}
         params = Params.preset(preset, **given) if preset else Params(**given)
         t_end = PRESET_T_END.get(preset, T_END) if t_end is None else t_end

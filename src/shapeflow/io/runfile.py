@@ -10,6 +10,9 @@ Layout of a run file:
   dimension ``unknown`` has 6 (N-1) entries: the interior nodes j = 1..N-1, six per node in
   the order w1, w2, w3, Pi1, Pi2, Pi3 (w = h - e1; the end nodes are fixed by the boundary
   conditions and not unknowns)
+- ``base_r``, ``base_theta`` (t, xyz): with a flow or gravity and a free end at u = 0, the base
+  frame of every frame: the lab position of the first cell's midpoint and the rotation vector
+  of its frame (R = exp(hat theta)); the first block of the state
 - ``t_step`` (``step``,) [T], ``v_base``, ``Omega_base`` (step, component): the velocities at
   u = 0 after every accepted step (the solver's record, for the reconstruction). The dimension
   ``step`` counts the solver's accepted time steps (thousands per output frame in stiff runs),
@@ -123,6 +126,11 @@ def to_dataset(
         },
         coords={"t": ("t", traj.t, {"units": "T"}), "u": ("u", grid.u, {"units": "L"}), "component": [1, 2, 3]},
     )
+    layout = Layout.of(grid, params)
+    if layout.base:  # the base frame's block of every frame, exactly (docs/theory.md, "Flows and gravity")
+        xyz = {"units": "L"}
+        ds["base_r"] = (("t", "xyz"), traj.Y[:, 0:3], {"long_name": "position of the first cell's midpoint (lab)", **xyz})
+        ds["base_theta"] = (("t", "xyz"), traj.Y[:, 3:6], {"long_name": "rotation vector of the first cell's frame (lab)", "units": "rad"})
     for i, name in enumerate(profiles.specs):
         ds[f"profile_{name}"] = (("t", "u"), profiled[:, i], {"long_name": f"{name}(u, t)"})
     if traj.record is not None:

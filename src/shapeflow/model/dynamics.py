@@ -29,6 +29,7 @@ import scipy.sparse.linalg
 from numba import njit
 
 from shapeflow.model.ends import CLAMPED, DEAD, FREE, HINGED, Layout, end_table
+from shapeflow.model.fields import base_blocks, base_rate, exp_so3, field_terms, first_cell, has_fields, next_cell
 from shapeflow.model.grid import Grid
 from shapeflow.model.initial import shape_state
 from shapeflow.model.params import ROW, Params
@@ -56,6 +57,8 @@ def _fields(y, coef, dm, dn, ends):
     y: (6 n_blocks,); coef: (13, N+1); dm: (N,); dn: (N-1,); ends: (2, 3) end table.
     Returns (ydot (n_blocks, 6), v (N, 3), Omega (N, 3)), velocities on cell midpoints.
     """
+    if ends.shape[0] > 2:
+        raise NotImplementedError("the numpy reference covers the rod without lab-frame fields (flow, gravity)")
     n = dm.shape[0]
     lo, hi = (0 if ends[0, 0] != FREE else 1), (n if ends[1, 0] != FREE else n - 1)
     x = y.reshape((hi - lo + 1, 6))
@@ -150,14 +153,17 @@ def _node(y, j, n, coef, ends):
         return 0.0 - ends[0, 1] / coef[KT1, 0], 0.0, 0.0, ends[0, 2] / coef[KR1, 0], 0.0, 0.0
     if j == n and ends[1, 0] == FREE:
         return 0.0 - ends[1, 1] / coef[KT1, n], 0.0, 0.0, ends[1, 2] / coef[KR1, n], 0.0, 0.0
-    b = 6 * (j - lo)
+    b = 6 * (j - lo + base_blocks(ends))
     return y[b], y[b + 1], y[b + 2], y[b + 3], y[b + 4], y[b + 5]
 
 
 @njit(cache=True, error_model="numpy")
 def midpoint_velocities(y, coef, dm, ends, V):
-    """(v, Omega) on the N cell midpoints into V (N, 6)."""
+    """(v, Omega) on the N cell midpoints into V (N, 6); with lab-frame fields (:mod:`shapeflow.model.fields`)
+    the cells' poses are reconstructed along the way and the fields' terms added."""
     n = dm.shape[0]
+    fields = has_fields(ends)
+    R, X = first_cell(y, _node(y, 0, n, coef, ends), _node(y, 1, n, coef, ends), dm[0], ends)
     for k in range(n):
         wl0, wl1, wl2, pl0, pl1, pl2 = _node(y, k, n, coef, ends)
         wr0, wr1, wr2, pr0, pr1, pr2 = _node(y, k + 1, n, coef, ends)
@@ -180,9 +186,16 @@ def midpoint_velocities(y, coef, dm, ends, V):
         dF = ((Fr0 - Fl0) * inv_d, (Fr1 - Fl1) * inv_d, (Fr2 - Fl2) * inv_d)
         dM = ((Mr0 - Ml0) * inv_d, (Mr1 - Ml1) * inv_d, (Mr2 - Ml2) * inv_d)
         b0, b1, b2 = force_balance(dF, P, F, (0.5 * (coef[PT, k] + coef[PT, r]), 0.5 * f1, 0.5 * f2))
+        c0, c1, c2 = torque_balance(dM, P, M, H, F, (0.0, 0.5 * m1, 0.5 * m2))
+        if fields:  # g (v - U) = ... + R^T g, gR (Omega - w) = ...
+            U, w, g = field_terms(R, X, ends)
+            V[k, 0], V[k, 1], V[k, 2] = (b0 + g[0]) * igTp + U[0], (b1 + g[1]) * igT + U[1], (b2 + g[2]) * igT + U[2]
+            V[k, 3], V[k, 4], V[k, 5] = c0 * igRp + w[0], c1 * igR + w[1], c2 * igR + w[2]
+            if k < n - 1:
+                R, X = next_cell(R, X, (wr0, wr1, wr2, pr0, pr1, pr2), 0.5 * dm[k], 0.5 * dm[k + 1])
+            continue
         V[k, 0], V[k, 1], V[k, 2] = b0 * igTp, b1 * igT, b2 * igT
-        b0, b1, b2 = torque_balance(dM, P, M, H, F, (0.0, 0.5 * m1, 0.5 * m2))
-        V[k, 3], V[k, 4], V[k, 5] = b0 * igRp, b1 * igR, b2 * igR
+        V[k, 3], V[k, 4], V[k, 5] = c0 * igRp, c1 * igR, c2 * igR
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -227,9 +240,12 @@ def _dead_load_rate(y, b, coef, j, V, k, out):
 
 @njit(cache=True, error_model="numpy")
 def rhs_from_velocities(y, coef, dm, dn, ends, V, out):
-    """dy/dt into out (6 n_blocks,) from the midpoint velocities V (N, 6)."""
+    """dy/dt into out (6 n_blocks,) from the midpoint velocities V (N, 6); the base frame's block
+    (if any) moves with the first cell (:func:`shapeflow.model.fields.base_rate`)."""
     n = dm.shape[0]
-    lo = first_node(ends)
+    lo = first_node(ends) - base_blocks(ends)  # node j's block is j - lo
+    if base_blocks(ends) == 1:
+        (out[0], out[1], out[2]), (out[3], out[4], out[5]) = base_rate(y[3], y[4], y[5], _row(V, 0))
     for j in range(max(lo, 1), min(last_node(ends, n), n - 1) + 1):
         _node_rate(y, 6 * (j - lo), _row(V, j - 1), _row(V, j), 1.0 / dn[j - 1], out)
     for e in range(2):
@@ -388,6 +404,38 @@ def _dead_load_rows(y, b, coef, j, V, k, B, lower, diag, i):
             lower[i, 3 + q, c] /= r[q]
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _first_cell_fields(coef, ends, t0, t1, t2, x0, x1, x2):
+    """The fields' terms of cell 0's (v, Omega) (6-tuple) for a base frame (x, theta) (real or complex)."""
+    U, w, g = field_terms(exp_so3(t0, t1, t2), (x0, x1, x2), ends)
+    igT, igTp = 2.0 / (coef[GT, 0] + coef[GT, 1]), 2.0 / (coef[GTP, 0] + coef[GTP, 1])
+    return g[0] * igTp + U[0], g[1] * igT + U[1], g[2] * igT + U[2], w[0], w[1], w[2]
+
+
+@njit(cache=True, error_model="numpy")
+def _base_rows(y, coef, ends, V, B01, diag, upper):
+    """Jacobian rows of the base frame's block (block 0): through its own (r0, theta), with the
+    fields' terms of the first cell (complex steps of :func:`shapeflow.model.fields.base_rate`), and
+    through the first cell's (v, Omega), whose derivative by node 1 is B01 (6, 6). The fields'
+    dependence of the other cells on the pose is left out (docs/theory.md, "Flows and gravity")."""
+    V0 = _row(V, 0)
+    own = _first_cell_fields(coef, ends, y[3], y[4], y[5], y[0], y[1], y[2])
+    for c in range(6):
+        s = [complex(y[q], 1e-30 if q == c else 0.0) for q in range(6)]
+        moved = _first_cell_fields(coef, ends, s[3], s[4], s[5], s[0], s[1], s[2])
+        Vc = (V0[0] - own[0] + moved[0], V0[1] - own[1] + moved[1], V0[2] - own[2] + moved[2],
+              V0[3] - own[3] + moved[3], V0[4] - own[4] + moved[4], V0[5] - own[5] + moved[5])  # fmt: skip
+        dr, dt = base_rate(s[3], s[4], s[5], Vc)
+        for q in range(3):
+            diag[q, c] = dr[q].imag * 1e30
+            diag[3 + q, c] = dt[q].imag * 1e30
+    for c in range(6):
+        dr, dt = base_rate(y[3], y[4], y[5], (B01[0, c], B01[1, c], B01[2, c], B01[3, c], B01[4, c], B01[5, c]))
+        for q in range(3):
+            upper[q, c] = dr[q]
+            upper[3 + q, c] = dt[q]
+
+
 @njit(cache=True, error_model="numpy")
 def jacobian_into(y, coef, dm, dn, ends, V, B, lower, diag, upper):
     """Analytic Jacobian d(ydot)/dy as three block diagonals, in place.
@@ -425,20 +473,23 @@ def jacobian_into(y, coef, dm, dn, ends, V, B, lower, diag, upper):
         if k + 1 <= hi:
             _midpoint_block(P, F, M, H, coef, r, 1.0, dm[k], ig, B[k, 1])
 
-    nb = hi - lo + 1
+    nbase = base_blocks(ends)
+    nb = hi - lo + 1 + nbase
     lower[:, :, :] = 0.0
     diag[:, :, :] = 0.0
     upper[:, :, :] = 0.0
+    if nbase == 1:
+        _base_rows(y, coef, ends, V, B[0, 1], diag[0], upper[0])
     for j in range(max(lo, 1), min(hi, n - 1) + 1):
-        i = j - lo
+        i = j - lo + nbase
         b = 6 * i
         w0, w1, w2 = y[b], y[b + 1], y[b + 2]
         p0, p1, p2 = y[b + 3], y[b + 4], y[b + 5]
         a = 1.0 / dn[j - 1]
         # midpoint j-1 is on the left of node j, midpoint j on the right
-        if i > 0:
+        if j > lo:
             _node_times_block(p0, p1, p2, 1.0 + w0, w1, w2, -a, B[j - 1, 0], lower[i])
-        if i < nb - 1:
+        if j < hi:
             _node_times_block(p0, p1, p2, 1.0 + w0, w1, w2, a, B[j, 1], upper[i])
         _node_times_block(p0, p1, p2, 1.0 + w0, w1, w2, -a, B[j - 1, 1], diag[i])
         _node_times_block(p0, p1, p2, 1.0 + w0, w1, w2, a, B[j, 0], diag[i])
@@ -450,7 +501,7 @@ def jacobian_into(y, coef, dm, dn, ends, V, B, lower, diag, upper):
         kind = ends[e, 0]
         if kind == FREE:
             continue
-        j, k, i = (0, 0, 0) if e == 0 else (n, n - 1, nb - 1)
+        j, k, i = (0, 0, nbase) if e == 0 else (n, n - 1, nb - 1)
         b = 6 * i
         if kind == DEAD:
             _dead_load_rows(y, b, coef, j, V, k, B, lower, diag, i)
@@ -536,12 +587,12 @@ def straight_state(grid: Grid, params: Params | None = None) -> np.ndarray:
     h = np.zeros((grid.n + 1, 3))
     h[:, 0] = 1.0
     y = shape_state(h, np.zeros((grid.n + 1, 3)), grid, params)  # with a dead load's tip state
-    stretch = np.arange(0, y.size, 6)
+    stretch = np.arange(6 * layout.base, y.size, 6)  # a base frame's block: not a stretch
     if layout.ends[1, 0] == DEAD:
         stretch = stretch[:-1]  # the load's magnitude is given
     for _ in range(20):
         f = evaluate(y, params, grid)
-        if np.max(np.abs(f)) < 1e-10 * max(1.0, np.max(np.abs(y))):
+        if np.max(np.abs(layout.shape_part(f))) < 1e-10 * max(1.0, np.max(np.abs(y))):
             break
         J = blocks_to_dense(*jacobian_blocks(y, *_kernel_args(params, grid)))
         y[stretch] -= np.linalg.lstsq(J[np.ix_(stretch, stretch)], f[stretch], rcond=None)[0]
@@ -621,14 +672,15 @@ N_INVARIANT_CHANNELS = 6
 
 
 def shape_channel_weights(grid: Grid, params: Params | None = None) -> np.ndarray:
-    """Weights (8, n_blocks) of :func:`shape_channels_into` over the unknown nodes of the ends of
-    ``params`` (:class:`~shapeflow.model.ends.Layout`; the known end nodes have Pi2 = Pi3 = 0):
+    """Weights (8, n_blocks) of :func:`shape_channels_into` over the state's blocks (zero for a base
+    frame's) and so the unknown nodes of the ends of ``params`` (:class:`~shapeflow.model.ends.Layout`; the known end nodes have Pi2 = Pi3 = 0):
     rows 0-3 the trapezoidal weights times P_0..P_3 (for kappa^2), rows 4-5 P_0, P_1 at the cell
     midpoints between blocks i, i+1 (last column unused), rows 6-7 the node weights times P_0,
     P_1 (for the moments of z)."""
     from numpy.polynomial import legendre
 
-    nodes = Layout.of(grid, params).nodes
+    layout = Layout.of(grid, params)
+    nodes = layout.nodes
     x = 2.0 * grid.u / grid.L - 1.0
     w = grid.weights
     P = np.array([legendre.legval(x, np.eye(4)[m]) for m in range(4)])
@@ -637,7 +689,7 @@ def shape_channel_weights(grid: Grid, params: Params | None = None) -> np.ndarra
     out[4, :-1] = 1.0
     out[5, :-1] = 0.5 * (x[nodes[:-1]] + x[nodes[1:]])
     out[6:8] = (P[:2] * w)[:, nodes]
-    return out
+    return np.concatenate([np.zeros((8, layout.base)), out], axis=1)  # the base frame's block: no shape
 
 
 @njit(cache=True, error_model="numpy")

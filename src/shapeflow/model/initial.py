@@ -23,7 +23,8 @@ FieldSpec = np.ndarray | Callable[[np.ndarray], np.ndarray]
 
 def pack(h: np.ndarray, Pi: np.ndarray, grid: Grid, params: Params | None = None) -> np.ndarray:
     """Node fields h, Pi (N+1, 3) -> state y over the unknown nodes of the ends of ``params``
-    (values at known end nodes are not used)."""
+    (values at known end nodes are not used), after the base frame's block when lab-frame fields act
+    (:meth:`~shapeflow.model.ends.Layout.with_base`: the first cell at the origin, identity frame)."""
     h = np.asarray(h, dtype=float)
     Pi = np.asarray(Pi, dtype=float)
     for name, a in (("h", h), ("Pi", Pi)):
@@ -31,11 +32,12 @@ def pack(h: np.ndarray, Pi: np.ndarray, grid: Grid, params: Params | None = None
             raise ParameterError(f"initial {name} has shape {a.shape}; expected (n+1, 3) = {(grid.n + 1, 3)}")
         if not np.all(np.isfinite(a)):
             raise ParameterError(f"initial {name} has non-finite values; finite values are required")
-    nodes = Layout.of(grid, params).nodes
+    layout = Layout.of(grid, params)
+    nodes = layout.nodes
     x = np.empty((nodes.size, 6))
     x[:, 0:3] = h[nodes] - np.array([1.0, 0.0, 0.0])
     x[:, 3:6] = Pi[nodes]
-    return x.reshape(-1)
+    return layout.with_base(x.reshape(-1))
 
 
 def shape_state(h: np.ndarray, Pi: np.ndarray, grid: Grid, params: Params | None = None) -> np.ndarray:
@@ -56,11 +58,11 @@ def shape_state(h: np.ndarray, Pi: np.ndarray, grid: Grid, params: Params | None
 
 def unpack(Y: np.ndarray, grid: Grid, params: Params | None = None) -> tuple[np.ndarray, np.ndarray]:
     """States Y (..., 6 n_blocks) -> node fields h, Pi (..., N+1, 3), ends included (known end
-    values from the loads of ``params``, default the paper's free ends)."""
-    Y = np.asarray(Y)
-    lead = Y.shape[:-1]
+    values from the loads of ``params``, default the paper's free ends; a base frame's block is left out)."""
     layout = Layout.of(grid, params)
-    x = Y.reshape(lead + (layout.n_blocks, 6))
+    Y = layout.shape_part(Y)
+    lead = Y.shape[:-1]
+    x = Y.reshape(lead + (layout.n_blocks - layout.base, 6))
     p = Params() if params is None else params
     known = layout.end_values(p.kT_par, p.kR_par)
     h = np.zeros(lead + (grid.n + 1, 3))

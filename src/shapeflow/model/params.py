@@ -27,6 +27,14 @@ Ends and loads (docs/theory.md, "Ends and loads"); the defaults are the paper's 
 - ``drag_ratio``      g_par / g_perp of the translational drag gT = gT diag(ratio, 1, 1), default 1
   (resistive force theory: 1/2); ``gT`` is the perpendicular drag
 - ``rot_drag_ratio``  the same for the rotational drag gR = gR diag(ratio, 1, 1), default 1
+
+Lab-frame fields (docs/theory.md, "Flows and gravity"); default zero, the paper's rod:
+
+- ``flow``     the velocity gradient G (9 numbers, row by row: G11 G12 G13 G21 ... G33) of the
+  background flow u_inf(x) = G x in the lab [1/T]; e.g. simple shear u = RATE y e_x has G12 = RATE
+- ``gravity``  a uniform body force density g (3 lab components) [kR_perp / L^3] (force per length)
+
+Either puts the pose of the rod's first cell (the base frame) into the state.
 """
 
 from __future__ import annotations
@@ -95,6 +103,8 @@ class Params:
     hydro: str = "local"
     aspect: float = 0.01
     radius_profile: str = "uniform"
+    flow: tuple[float, ...] = (0.0,) * 9
+    gravity: tuple[float, ...] = (0.0,) * 3
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -102,6 +112,9 @@ class Params:
             if f.name in CHOICES:
                 if value not in CHOICES[f.name]:
                     raise ParameterError(f"parameter {f.name}={value!r}; allowed: {', '.join(CHOICES[f.name])}")
+                continue
+            if f.name in VECTORS:
+                object.__setattr__(self, f.name, _vector(f.name, value, len(f.default)))
                 continue
             try:
                 value = float(value)
@@ -132,9 +145,16 @@ class Params:
                 "tip_load='dead' needs the left end clamped or hinged (left='clamped' or 'hinged'): "
                 "a dead load is fixed in the lab, which a free-free rod does not define"
             )
+        if abs(sum(self.flow[0::4])) > 1e-12 * max(abs(g) for g in self.flow):
+            raise ParameterError(f"flow={self.flow}: the trace G11 + G22 + G33 must be 0 (an incompressible flow)")
+        if self.has_fields and (self.left == "hinged" or (self.left == "free" and self.right != "free")):
+            raise ParameterError(
+                f"flow/gravity need left='free' with right='free', or left='clamped' (the base frame is then "
+                f"the clamp's); got left={self.left!r}, right={self.right!r}"
+            )
         if self.temperature > 0.0 and not self.is_paper_rod:
             raise ParameterError(
-                "temperature > 0 needs the paper's rod (free ends, no loads, p = 0, drag ratios 1); "
+                "temperature > 0 needs the paper's rod (free ends, no loads, p = 0, drag ratios 1, no flow or gravity); "
                 f"got {', '.join(f'{k}={v!r}' for k, v in self.extensions().items())}"
             )
 
@@ -157,6 +177,7 @@ class Params:
                 ),
             ),
             f"drag_ratio={self.drag_ratio}": (self.drag_ratio != 1.0, "SBT sets the translational drag and its anisotropy"),
+            "flow/gravity": (self.has_fields, "the slender-body model does not carry the base frame (local drag only)"),
         }
         for what, (bad, why) in refused.items():
             if bad:
@@ -168,6 +189,11 @@ class Params:
         defaults = {f.name: f.default for f in fields(self) if f.name in EXTENSIONS}
         sbt = self.hydro != "local"  # then all of the drag law's fields: the aspect ratio even at its default
         return {k: getattr(self, k) for k, d in defaults.items() if getattr(self, k) != d or (sbt and k in HYDRO_FIELDS)}
+
+    @property
+    def has_fields(self) -> bool:
+        """True when a background flow or gravity acts (the base frame then joins the state)."""
+        return any(self.flow) or any(self.gravity)
 
     @property
     def is_paper_rod(self) -> bool:
@@ -196,6 +222,8 @@ class Params:
         for name in EXTENSIONS:
             if name not in self.extensions():
                 del d[name]
+            elif name in VECTORS:
+                d[name] = list(d[name])
         return d
 
     def coefficients(self, n_nodes: int) -> np.ndarray:
@@ -215,7 +243,20 @@ class Params:
 
 
 #: Fields beyond the paper's model (ends, loads, tangential force, drag anisotropy).
-EXTENSIONS = ("p", "drag_ratio", "rot_drag_ratio", "left", "right", "tip_force", "tip_torque", "tip_load")
+EXTENSIONS = ("p", "drag_ratio", "rot_drag_ratio", "left", "right", "tip_force", "tip_torque", "tip_load", "flow", "gravity")
+#: Fields that are tuples of numbers (lab-frame fields), with their lengths as their defaults'.
+VECTORS = ("flow", "gravity")
+
+
+def _vector(name: str, value: object, size: int) -> tuple[float, ...]:
+    """``value`` as a tuple of ``size`` finite floats, or ParameterError naming ``name``."""
+    try:
+        out = tuple(float(x) for x in np.asarray(value, dtype=float).reshape(-1))
+    except (TypeError, ValueError):
+        raise ParameterError(f"parameter {name}={value!r} is not a list of numbers; {size} finite numbers are required") from None
+    if len(out) != size or not all(math.isfinite(x) for x in out):
+        raise ParameterError(f"parameter {name}={value!r}: {size} finite numbers are required")
+    return out
 #: Row order of the coefficient table passed to the compiled kernels: gT and gR are the
 #: perpendicular drags, gT_par and gR_par (derived, :attr:`Params.gT_par`) the parallel ones.
 COEF_ROWS = (

@@ -29,6 +29,7 @@ from shapeflow.model.dynamics import (
     shape_channels_into,
 )
 from shapeflow.model.ends import PAPER_ENDS, Layout, end_table
+from shapeflow.model.fields import wrap_rotation
 from shapeflow.model.grid import Grid
 from shapeflow.model.params import ParameterError, Params
 from shapeflow.model.rod import StepRecord, rod
@@ -62,7 +63,8 @@ def _diagnosis(status: int, t: float, h: float, y: np.ndarray, f: np.ndarray, gr
 
 
 def _validity(y: np.ndarray, settings: SolverSettings, grid: Grid, first: int = 1) -> str | None:
-    """A message if the strain |h - e1| exceeds ``settings.max_strain`` (outside the model's validity)."""
+    """A message if the strain |h - e1| exceeds ``settings.max_strain`` (outside the model's validity);
+    y: the node blocks (without a base frame's block)."""
     strain = y.reshape(-1, 6).copy()
     strain[:, 3:] = 0.0  # only the strain fields h - e1 count
     if np.all(np.abs(strain) <= settings.max_strain):
@@ -232,10 +234,13 @@ def integrate(
                     raise SolverFailure(*_failure(partial, INTERRUPTED, f"run interrupted at t={t:.6g} ({reason})"))
         state.wall_s += time.perf_counter() - start
         if status != rodas.OK:
-            raise SolverFailure(*_failure(partial, FAILED, _diagnosis(status, t, state.h, y, f, grid, layout.first)))
-        invalid = _validity(y, settings, grid, layout.first)
+            shape_y, shape_f = layout.shape_part(y), layout.shape_part(f)
+            raise SolverFailure(*_failure(partial, FAILED, _diagnosis(status, t, state.h, shape_y, shape_f, grid, layout.first)))
+        invalid = _validity(layout.shape_part(y), settings, grid, layout.first)
         if invalid is not None:
             raise SolverFailure(*_failure(partial, FAILED, f"solver stopped at t={t:.6g}: {invalid}"))
+        if layout.base and wrap_rotation(y[3:6]):  # between steps: the same pose, |theta| <= pi
+            f[:] = rhs(y, model.coef, grid.dm, grid.dn, model.ends)
         Y[state.i_out] = y
         state.i_out += 1
         tracker.on_output(t, state.i_out, t_out.size, partial)

@@ -154,6 +154,8 @@ def resume(
     stepper = StepperState.from_dict(config["stepper"])
     h, Pi = ds["h"].values, ds["Pi"].values
     done = np.array([pack(h[k], Pi[k], grid, params) for k in range(ds.sizes["t"])])
+    if "base_theta" in ds:  # the base frame's block, stored exactly
+        done[:, 0:3], done[:, 3:6] = ds["base_r"].values, ds["base_theta"].values
     done[-1] = ds["state"].values  # exact, not rebuilt from h = e1 + w
     if done.shape[0] != stepper.i_out or not np.array_equal(ds["t"].values, t_out[: stepper.i_out]):
         raise ParameterError("the run file's frames do not match its stored schedule; it cannot be resumed")
