@@ -59,8 +59,14 @@ def run_label(ds: xr.Dataset, tex: bool = True) -> str:
     values = {name: ds.attrs[f"param_{name}"] for name in names}
     active = [rf"${names[n]}={v:g}$" if tex else f"{n}={v:g}" for n, v in values.items() if v != 0]
     extended = {n: ds.attrs[f"param_{n}"] for n in EXTENSIONS if f"param_{n}" in ds.attrs}
-    active += [f"{n}={v}" if isinstance(v, str) else f"{n}={v:g}" for n, v in extended.items()]
+    active += [f"{n}={v}" if isinstance(v, str) else f"{n}={_numbers(v)}" for n, v in extended.items()]
     return ", ".join(active) or "passive rod"
+
+
+def _numbers(value: object) -> str:
+    """A number as %g, a vector (a flow, gravity) as "(a b c)"."""
+    flat = np.ravel(value)
+    return f"{flat[0]:g}" if np.ndim(value) == 0 else "(" + " ".join(f"{x:g}" for x in flat) + ")"
 
 
 def midpoint(ds: xr.Dataset) -> xr.Dataset:
