@@ -23,6 +23,7 @@ from shapeflow.model.initial import pack
 from shapeflow.model.params import ParameterError, Params
 from shapeflow.numerics.stepping import SolverSettings
 from shapeflow.solve import stability_flows
+from shapeflow.solve.simulate import resume
 
 SHEAR = (0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # u = y e_x
 EXTENSION = (1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0)  # u = (x, -y, 0)
@@ -296,3 +297,22 @@ def test_run_flags_in_a_subprocess(tmp_path):
         assert bad.returncode == 2 and name in bad.stderr and "Traceback" not in bad.stderr
         assert not (tmp_path / "bad.nc").exists()
     assert "u = RATE y e_x" in " ".join(shapeflow("run", "--help").stdout.split())
+
+
+def test_solid_body_rotation_wraps_the_base_rotation_and_resumes_exactly():
+    """In a solid-body rotation at rate w the rod turns with the fluid, phi = w t, for 2.5 turns: the
+    base rotation vector is rewritten to |theta| <= pi at the outputs (no singularity of J_r^-1), and
+    an interrupted run resumes bit for bit."""
+    grid, w = Grid(20), 40.0
+    params = Params(flow=(0.0, -w, 0.0, w, 0.0, 0.0, 0.0, 0.0, 0.0))
+    y0 = _straight_rod(params, grid, 0.0)
+    full = sf.simulate(params, 0.4, n_out=40, grid=grid, y0=y0)
+    theta = full["base_theta"].values
+    assert np.linalg.norm(theta, axis=1).max() <= np.pi
+    np.testing.assert_allclose(_angle(full), w * full["t"].values, atol=1e-6)
+    calls = iter(range(10**6))
+    with pytest.raises(sf.SolverFailure) as info:
+        sf.simulate(params, 0.4, n_out=40, grid=grid, y0=y0, should_stop=lambda: "test" if next(calls) == 17 else None)
+    resumed = resume(info.value.dataset)
+    for name in ("state", "base_theta", "base_r", "Pi"):
+        np.testing.assert_array_equal(resumed[name].values, full[name].values)

@@ -919,7 +919,8 @@ def attractor_summary(
     :func:`lyapunov_settings` (``lyapunov`` gains ``wall_s``, ``rtol`` and ``atol``)."""
     attractor = classify(ds, lyapunov=lyapunov)
     run = None
-    if lyapunov is None and compute_lyapunov and attractor.aperiodic:
+    exact_jacobian = not params_of(ds).has_fields  # flows, gravity: the stepper's Jacobian is banded, not exact
+    if lyapunov is None and compute_lyapunov and attractor.aperiodic and exact_jacobian:
         start = time.perf_counter()
         settings = lyapunov_settings(settings_of(ds))
         lyapunov = tangent_lyapunov(ds, lyapunov_t, settings=settings, segments=LYAPUNOV_SEGMENTS)

@@ -267,6 +267,11 @@ def tangent_flow(
     may rescale or orthonormalise W in place before the next. Step sizes follow y alone (the
     trajectory is then that of a plain run), or y and w if ``tangent_error``. Raises
     :class:`SolverFailure` if the stepper fails."""
+    if params.has_fields:
+        raise ParameterError(
+            "the variational equation needs the exact Jacobian; with flow/gravity the stepper's leaves out the "
+            "fields' pose terms (docs/theory.md, 'Flows and gravity'): not available"
+        )
     times = np.asarray(times, dtype=float)
     if params.hydro != "local":
         raise ParameterError(f"tangent vectors need hydro='local' (the Rosenbrock stepper's exact Jacobian); got hydro={params.hydro!r}")
