@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import signal
 import subprocess
 import sys
@@ -197,7 +196,7 @@ def test_fuzzed_params_are_accepted_or_refused_by_name(values):
     except sf.ParameterError as exc:
         assert any(name in str(exc) for name in values)
         return
-    assert all(math.isfinite(getattr(params, name)) for name in PARAM_FIELDS if name not in CHOICES)
+    assert all(np.all(np.isfinite(getattr(params, name))) for name in PARAM_FIELDS if name not in CHOICES)  # vectors (flow, gravity) element-wise
     assert all(getattr(params, name) in allowed for name, allowed in CHOICES.items())
 
 
