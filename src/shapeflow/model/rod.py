@@ -38,7 +38,9 @@ class Rod(NamedTuple):
     (:class:`~shapeflow.model.coefficients.CoefficientTable`), dm (N,), dn (N-1,) the grid
     spacings [L], ends (2, 3) the end table (:mod:`shapeflow.model.ends`), chan_w (8, n_blocks)
     the shape-channel weights (0 rows: no channels recorded), then workspaces. The state is
-    n_blocks blocks (w, Pi) of 6 (the interior nodes, N-1, for the paper's free ends)."""
+    n_blocks blocks (w, Pi) of 6 (the interior nodes, N-1, for the paper's free ends), after the
+    base frame's block (r0, theta) when a flow or gravity acts on a rod free at u = 0
+    (:mod:`shapeflow.model.fields`)."""
 
     coef: np.ndarray
     rows: np.ndarray
