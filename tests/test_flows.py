@@ -316,3 +316,15 @@ def test_solid_body_rotation_wraps_the_base_rotation_and_resumes_exactly():
     resumed = resume(info.value.dataset)
     for name in ("state", "base_theta", "base_r", "Pi"):
         np.testing.assert_array_equal(resumed[name].values, full[name].values)
+
+
+def test_clamped_cantilever_sags_under_its_weight_as_timoshenko():
+    """A rod clamped at u = 0 (the clamp is the base frame: origin, identity), gravity w per length
+    across it: the steady tip deflection of a Timoshenko cantilever, w L^4 / (8 kR_perp) bending
+    plus w L^2 / (2 kT_perp) shear (small load: linear)."""
+    w = 0.01
+    params = Params(left="clamped", gravity=(0.0, 0.0, -w))
+    ds = sf.simulate(params, 1.5, n_out=3, grid=Grid(20))  # slowest rate 12.4: relaxed to e^-18
+    tip = reconstruct_dataset(ds)["r"].values[-1, -1]
+    assert tip[2] == pytest.approx(-(w / (8 * params.kR_perp) + w / (2 * params.kT_perp)), rel=1e-5)
+    assert abs(tip[1]) < 1e-10
