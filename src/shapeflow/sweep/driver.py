@@ -52,7 +52,7 @@ from shapeflow.analysis.observables import window
 from shapeflow.analysis.reconstruct import reconstruct_dataset, rigid_motion
 from shapeflow.io.runfile import FileFormatError, write_atomic
 from shapeflow.model.grid import Grid
-from shapeflow.model.params import ACTIVITIES, CHOICES, ParameterError, Params
+from shapeflow.model.params import ACTIVITIES, CHOICES, VECTORS, ParameterError, Params
 from shapeflow.numerics.stepping import SolverFailure, SolverSettings
 from shapeflow.solve.simulate import simulate
 
@@ -119,7 +119,7 @@ def check_size(counts: Mapping[str, int]) -> int:
 
 #: Params fields a sweep may take as axes: every numeric one (the activities, temperature,
 #: stiffnesses, drags, length, p, drag ratios, tip loads).
-AXES = tuple(f.name for f in fields(Params) if f.name not in CHOICES)
+AXES = tuple(f.name for f in fields(Params) if f.name not in CHOICES and f.name not in VECTORS)  # numbers only
 
 
 def grid_points(axes: Mapping[str, Sequence[float]], base: Params | None = None) -> list[dict[str, float]]:
