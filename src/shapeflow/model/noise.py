@@ -113,3 +113,45 @@ def gradient_velocities(y, coef, dm, dn, V):
         for c3 in range(3):
             V[k, c3] *= igT
             V[k, 3 + c3] *= igR
+
+
+#: Components of a node's six unknowns that are stiff at every resolution (w1, w2, w3, Pi1):
+#: the constraints of the stiff limit.
+N_STIFF = 4
+
+
+def kinematic_matrix(y: np.ndarray, coef: np.ndarray, dm: np.ndarray, dn: np.ndarray) -> np.ndarray:
+    """A(y) (6 (N-1), 6 N), dense: dy/dt = A(y) V for the midpoint velocities V (N, 6), free ends."""
+    from shapeflow.model.dynamics import rhs_from_velocities  # the compiled kinematics
+    from shapeflow.model.ends import PAPER_ENDS
+
+    n = dm.shape[0]
+    A, V, out = np.zeros((y.shape[0], 6 * n)), np.zeros((n, 6)), np.empty(y.shape[0])
+    for q in range(6 * n):
+        V[:] = 0.0
+        V.flat[q] = 1.0
+        rhs_from_velocities(y, coef, dm, dn, PAPER_ENDS, V, out)
+        A[:, q] = out
+    return A
+
+
+def fast_modes(coef: np.ndarray, dm: np.ndarray, dn: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """The bending modes of the straight rod in the stiff limit that relax faster than 1 / dt.
+
+    In the stiff limit (w = Pi1 = 0 as constraints) the soft unknowns x = (Pi2, Pi3) per node
+    relax as dx/dt = -M_eff H x, M_eff = A_x P (g dm)^-1 A_x^T, P the (g dm)-orthogonal projection
+    of the velocities onto the kernel of the stiff rows A_z, H = diag(dn kR_perp). With
+    H^1/2 M_eff H^1/2 = Q diag(lambda) Q^T, x = phi a and a = psi^T x (phi = H^-1/2 Q, psi = H^1/2 Q)
+    the amplitudes a are independent N(0, kB T) under Boltzmann. Returns (phi, psi) (2 (N-1), n_fast)
+    of the modes with lambda dt > 1 (straight-rod modes; 1 / T)."""
+    m = 6 * (dm.shape[0] - 1)
+    A = kinematic_matrix(np.zeros(m), coef, dm, dn)
+    stiff = np.arange(m) % 6 < N_STIFF
+    gi = 1.0 / (midpoint_drags(coef) * dm[:, None]).reshape(-1)
+    Ax, Az = A[~stiff], A[stiff]
+    P = np.eye(A.shape[1]) - (gi[:, None] * Az.T) @ np.linalg.solve((Az * gi) @ Az.T, Az)
+    M = Ax @ P @ (gi[:, None] * Ax.T)
+    h = np.sqrt(coef[[KR2, KR2], 1:-1].T * dn[:, None]).reshape(-1)
+    lam, Q = np.linalg.eigh(h[:, None] * (0.5 * (M + M.T)) * h[None, :])
+    fast = lam * dt > 1.0
+    return np.ascontiguousarray(Q[:, fast] / h[:, None]), np.ascontiguousarray(Q[:, fast] * h[:, None])

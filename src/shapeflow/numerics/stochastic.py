@@ -10,9 +10,16 @@ standard deviation sqrt(kB T / (k dn)), :func:`shapeflow.model.noise.equilibrium
     y_theta = y0 + theta (y1 - y0),   y_mid = (y0 + y1) / 2,
 
 with the kinematics, and so the noise, always at the midpoint of the step (Stratonovich); the
-stiff drift velocities cancel most of xi, which they can only do through the same A. Three members:
+stiff drift velocities cancel most of xi, which they can only do through the same A. Members:
 
-- ``SHIFTED_EULER`` (theta = 1, c = 1), the default: implicit in the drift and L-stable, with
+- ``midpoint-redraw`` (theta = 1/2, c = 0), the default: the midpoint step of the stiff limit
+  with the unresolved modes taken out of the dynamics (:func:`run_steps`): the stiff fields and
+  the bending modes that relax faster than 1 / dt (:func:`shapeflow.model.noise.fast_modes`) are
+  0 during the step and redrawn from Boltzmann after it (a Gibbs move), the first cell's pose
+  re-placed without net force and torque (:func:`replace_pose`). Redrawing those modes through the
+  kinematics, as the shifted scheme does, moves the resolved ones through the cross products of
+  A and gives the wrong stationary curvature at strong noise (docs/theory.md).
+- ``SHIFTED_EULER`` (theta = 1, c = 1): implicit in the drift and L-stable, with
   the stresses taken at y1 - s. For a linear gradient system dy = -M H y dt + sqrt(2 kB T M) dW
   its stationary covariance is exactly kB T H^-1 at any step (the shift adds the noise
   kB T dt^2 M H M that backward Euler lacks), and a stiff mode is redrawn from its Boltzmann
@@ -39,11 +46,15 @@ from numba import njit
 
 from shapeflow.model.dynamics import _hat, rhs_from_velocities
 from shapeflow.model.ends import PAPER_ENDS
-from shapeflow.model.noise import elastic_energies, gradient_velocities
+from shapeflow.model.noise import N_STIFF, elastic_energies, gradient_velocities
 from shapeflow.numerics.linalg import bt_factor, bt_solve
 
-#: The schemes, as (theta, c) of the module text.
-SCHEMES: dict[str, tuple[float, float]] = {"shifted-euler": (1.0, 1.0), "midpoint": (0.5, 0.0), "euler": (1.0, 0.0)}
+#: The schemes, as (theta, c) of the module text; ``midpoint-redraw`` (the default) is the
+#: midpoint step of the stiff limit with the unresolved modes redrawn (:data:`REDRAWN`).
+SCHEMES: dict[str, tuple[float, float]] = {"midpoint-redraw": (0.5, 0.0), "shifted-euler": (1.0, 1.0),
+                                           "midpoint": (0.5, 0.0), "euler": (1.0, 0.0)}  # fmt: skip
+#: The schemes that redraw the unresolved modes before each step (see :func:`redraw`).
+REDRAWN = frozenset({"midpoint-redraw"})
 #: Newton: converged when the largest correction, in units of the state's thermal scale, is below this.
 NEWTON_TOL = 1e-9
 #: Newton iterations allowed per step.
@@ -52,8 +63,6 @@ NEWTON_MAX = 40
 N_WITHOUT_ROTATION = 2
 #: Halvings of a Newton correction allowed while the residual does not decrease.
 LINE_SEARCH = 8
-#: Components of a node's six unknowns that are stiff at every resolution (w1, w2, w3, Pi1).
-N_STIFF = 4
 
 
 @njit(cache=True, error_model="numpy")
@@ -225,17 +234,78 @@ def move_pose(pose, V, dt):
 
 
 @njit(cache=True, error_model="numpy")
-def run_steps(y, Z, S, std, scale, coef, dm, dn, dt, theta, c, ws, energies, pose):
+def unresolved_to(y, phi, psi, values, stiff):
+    """Set the unresolved modes of y in place: the amplitudes a = psi^T x of the fast bending modes
+    (:func:`shapeflow.model.noise.fast_modes`; x: the (Pi2, Pi3) of the nodes) to ``values``
+    (n_fast,), and the stiff fields (w, Pi1) to ``stiff`` (6 (N-1),, its stiff entries)."""
+    nb = y.shape[0] // 6
+    x = np.empty(2 * nb)
+    for i in range(nb):
+        x[2 * i], x[2 * i + 1] = y[6 * i + 4], y[6 * i + 5]
+    dx = phi @ (values - psi.T @ x)
+    for i in range(nb):
+        for a in range(N_STIFF):
+            y[6 * i + a] = stiff[6 * i + a]
+        y[6 * i + 4] += dx[2 * i]
+        y[6 * i + 5] += dx[2 * i + 1]
+
+
+@njit(cache=True, error_model="numpy")
+def midpoint_chain(y, dn, out):
+    """Positions (N, 3) [L] of the N cell midpoints in the frame of the first one (at the origin),
+    from the node strains between them: Q_k = Q_(k-1) exp(hat(Pi_k dn_k)),
+    r_k = r_(k-1) + Q_(k-1) exp(hat(Pi_k dn_k / 2)) h_k dn_k (as
+    :func:`shapeflow.analysis.thermal.midpoint_chain`)."""
+    Q = np.eye(3)
+    out[0, :] = 0.0
+    for k in range(1, out.shape[0]):
+        b, d = 6 * (k - 1), dn[k - 1]
+        half = Q @ _rotation(0.5 * d * y[b + 3], 0.5 * d * y[b + 4], 0.5 * d * y[b + 5])
+        for a in range(3):
+            out[k, a] = out[k - 1, a] + d * (half[a, 0] * (1.0 + y[b]) + half[a, 1] * y[b + 1] + half[a, 2] * y[b + 2])
+        Q = half @ _rotation(0.5 * d * y[b + 3], 0.5 * d * y[b + 4], 0.5 * d * y[b + 5])
+
+
+@njit(cache=True, error_model="numpy")
+def replace_pose(pose, before, after, dm):
+    """Move the first cell's pose (4, 3) after a shape change that no velocity carried out (a
+    redraw), from midpoint positions ``before`` to ``after`` (N, 3, first-cell frame,
+    :func:`midpoint_chain`): the rigid motion that minimises the drag-weighted squared
+    displacement of the midpoints (weights dm; Kabsch), i.e. no net force and torque for an
+    isotropic drag: the centre of mass and the mean orientation stay."""
+    w = dm / dm.sum()
+    c0, c1 = w @ before, w @ after
+    C = ((before - c0) * w[:, None]).T @ (after - c1)
+    U, _, Vt = np.linalg.svd(C)
+    flip = np.eye(3)
+    flip[2, 2] = np.sign(np.linalg.det(U @ Vt))
+    R = U @ flip @ Vt  # body rotation taking the new chain onto the old one
+    Q = pose[0:3].copy()
+    shift = Q @ (c0 - R @ c1)
+    pose[0:3] = Q @ R
+    for a in range(3):
+        pose[3, a] += shift[a]
+
+
+@njit(cache=True, error_model="numpy")
+def run_steps(y, Z, S, std, scale, coef, dm, dn, dt, theta, c, ws, energies, pose, redrawn, phi, psi, temperature):
     """Advance y in place by Z.shape[0] steps. Z (steps, N, 6) and S (steps, 6 (N-1)) standard
     normals: xi = std Z (std (N, 6), :func:`shapeflow.model.noise.velocity_noise_std`) and
     s = scale S (scale: :func:`shapeflow.model.noise.equilibrium_std`). energies (steps, 4):
     the elastic energy per field after each step (:func:`shapeflow.model.noise.elastic_energies`).
     pose (4, 3): the first cell's pose in the lab, moved along (:func:`move_pose`).
+    redrawn (``midpoint-redraw``, with (phi, psi) of :func:`shapeflow.model.noise.fast_modes` and
+    kB T): the unresolved modes (stiff fields, fast bending modes) are 0 during each step
+    (:func:`unresolved_to`) and redrawn from Boltzmann after it, the stiff fields as scale S (S's
+    stiff entries), the fast amplitudes as sqrt(kB T) times S's first soft entries (a Gibbs move:
+    the amplitudes are independent N(0, kB T)); the step has no shift.
     Returns the total number of Newton iterations, or -(1 + k) if step k failed (y and pose are
     then those before it)."""
     y1 = np.empty_like(y)
     s = np.empty_like(y)
     xi = np.empty_like(std)
+    nil, zero, fresh = np.zeros_like(y), np.zeros(phi.shape[1]), np.empty(phi.shape[1])
+    before, after = np.empty((dm.shape[0], 3)), np.empty((dm.shape[0], 3))
     total = 0
     for k in range(Z.shape[0]):
         for j in range(std.shape[0]):
@@ -243,11 +313,25 @@ def run_steps(y, Z, S, std, scale, coef, dm, dn, dt, theta, c, ws, energies, pos
                 xi[j, a] = std[j, a] * Z[k, j, a]
         for q in range(y.shape[0]):
             s[q] = scale[q] * S[k, q]
-        it = step(y, y1, s, xi, coef, dm, dn, dt, theta, c, scale, ws)
+        y_start, pose_start = y.copy(), pose.copy()
+        if redrawn:
+            for f in range(phi.shape[1]):
+                fresh[f] = math.sqrt(temperature) * S[k, 6 * (f // 2) + 4 + f % 2]
+            midpoint_chain(y, dn, before)
+            unresolved_to(y, phi, psi, zero, nil)
+            midpoint_chain(y, dn, after)
+            replace_pose(pose, before, after, dm)
+        it = step(y, y1, nil if redrawn else s, xi, coef, dm, dn, dt, theta, c, scale, ws)
         if it < 0:
+            y[:], pose[:] = y_start, pose_start
             return -(1 + k)
         total += it
         y[:] = y1
         move_pose(pose, ws[0], dt)  # ws[0]: the velocities of the converged step
+        if redrawn:
+            midpoint_chain(y, dn, before)
+            unresolved_to(y, phi, psi, fresh, s)
+            midpoint_chain(y, dn, after)
+            replace_pose(pose, before, after, dm)
         elastic_energies(y, coef, dn, energies[k])
     return total

@@ -2,7 +2,8 @@
 (docs/theory.md, "Thermal fluctuations").
 
 ``brownian(params, t_end, dt, temperature, seed)`` integrates with fixed steps dt from the
-straight rod (or ``y0``), draws the noise from numpy's PCG64 generator seeded with ``seed`` (the
+straight rod (or ``y0``) with the scheme ``midpoint-redraw`` (or another of
+:data:`shapeflow.numerics.stochastic.SCHEMES`), draws the noise from numpy's PCG64 generator seeded with ``seed`` (the
 same seed gives the same run to the bit; the generator's state is returned, so a run can be
 continued exactly, see ``resume``), and returns the states at ``n_out`` equally spaced output times and the
 elastic energy per field after every step. A step whose Newton iteration fails is retried as
@@ -24,16 +25,18 @@ import xarray as xr
 from shapeflow.io.runfile import grid_of, to_dataset
 from shapeflow.model.grid import Grid
 from shapeflow.model.initial import pack
-from shapeflow.model.noise import FIELDS, equilibrium_std, velocity_noise_std
+from shapeflow.model.noise import FIELDS, equilibrium_std, fast_modes, velocity_noise_std
 from shapeflow.model.params import ParameterError, Params
 from shapeflow.numerics.stepping import COMPLETE, INTERRUPTED, SolverFailure, SolverSettings, StepperState, Trajectory
-from shapeflow.numerics.stochastic import SCHEMES, run_steps, workspace
+from shapeflow.numerics.stochastic import REDRAWN, SCHEMES, run_steps, workspace
 from shapeflow.solve.tracking import Tracker, tracker_of
 
 #: Default (largest) time step of a thermal run [T]: resolves bending at N = 100.
 DEFAULT_DT = 1e-4
 #: Steps drawn and integrated per compiled call.
 CHUNK = 500
+#: The default scheme (:data:`shapeflow.numerics.stochastic.SCHEMES`).
+DEFAULT_SCHEME = "midpoint-redraw"
 #: Halvings of a failed step allowed before the run is given up.
 MAX_HALVINGS = 6
 
@@ -108,7 +111,7 @@ def brownian(
     grid: Grid | None = None,
     n_out: int = 100,
     y0: np.ndarray | None = None,
-    scheme: str = "shifted-euler",
+    scheme: str = DEFAULT_SCHEME,
     resume: tuple[np.ndarray, dict, int, np.ndarray] | None = None,
     progress: Callable[[float], None] | None = None,
     tracker: Tracker | None = None,
@@ -141,6 +144,8 @@ def brownian(
     scale = equilibrium_std(coef, grid.dn, temperature)
     std = velocity_noise_std(coef, grid.dm, temperature, dt)
     theta, c = SCHEMES[scheme]
+    redrawn = scheme in REDRAWN
+    modes = (fast_modes(coef, grid.dm, grid.dn, dt) if redrawn else (np.zeros((2 * grid.n_interior, 0)),) * 2) + (temperature,)
     ws = workspace(grid.n)
     nz = 6 * grid.n
     energies = np.full((n_steps, 4), np.nan)
@@ -161,15 +166,15 @@ def brownian(
         done = 0
         while done < m:
             r = run_steps(y, Z[done:], S[done:], std, scale, coef, grid.dm, grid.dn, dt, theta, c, ws,
-                          energies[k + done : k + m], pose)  # fmt: skip
+                          energies[k + done : k + m], pose, redrawn, *modes)  # fmt: skip
             if r >= 0:
                 newton += r
                 done = m
                 break
             done += -r - 1
             bridge = np.random.Generator(np.random.PCG64([seed, k + done]))
-            newton += _halved_step(y, Z[done], 0, dt, temperature, coef, grid, scale, theta, c, ws, bridge,
-                                   energies[k + done], pose)  # fmt: skip
+            newton += _halved_step(y, Z[done], 0, dt, temperature, coef, grid, scale, (theta, c, redrawn, modes), ws,
+                                   bridge, energies[k + done], pose)  # fmt: skip
             halved += 1
             done += 1
         k += m
@@ -187,9 +192,12 @@ def brownian(
                        rng.bit_generator.state, np.array(poses))  # fmt: skip
 
 
-def _halved_step(y, Z, depth, dt, temperature, coef, grid, scale, theta, c, ws, rng, energy_row, pose) -> int:
+def _halved_step(y, Z, depth, dt, temperature, coef, grid, scale, scheme, ws, rng, energy_row, pose) -> int:
     """Advance y over dt as two steps dt / 2, the velocity noise xi = std(dt) Z split by a
-    Brownian bridge (xi +- std(dt) eta for the two halves), fresh shifts for each; recursively."""
+    Brownian bridge (xi +- std(dt) eta for the two halves), fresh shifts (and redraws) for each;
+    recursively. scheme: (theta, c, redrawn, (phi, psi, kB T)) as for run_steps (the modes of the
+    full step: a redraw is exact whatever modes it draws)."""
+    theta, c, redrawn, modes = scheme
     if depth >= MAX_HALVINGS:
         raise BrownianFailure(f"a step failed after {MAX_HALVINGS} halvings (dt={dt * 2.0 ** -depth:g})")
     eta = rng.standard_normal(Z.shape)
@@ -200,8 +208,8 @@ def _halved_step(y, Z, depth, dt, temperature, coef, grid, scale, theta, c, ws, 
         # xi_half = std(dt) (Z +- eta) = std(h) (Z +- eta) / sqrt(2)
         Zh = (half / np.sqrt(2.0))[None]
         S = rng.standard_normal((1, grid.n_unknowns))
-        r = run_steps(y, Zh, S, std, scale, coef, grid.dm, grid.dn, h, theta, c, ws, energy_row[None], pose)
-        total += r if r >= 0 else _halved_step(y, Zh[0], depth + 1, h, temperature, coef, grid, scale, theta, c, ws,
+        r = run_steps(y, Zh, S, std, scale, coef, grid.dm, grid.dn, h, theta, c, ws, energy_row[None], pose, redrawn, *modes)
+        total += r if r >= 0 else _halved_step(y, Zh[0], depth + 1, h, temperature, coef, grid, scale, scheme, ws,
                                                 rng, energy_row, pose)  # fmt: skip
     return total
 
@@ -269,7 +277,8 @@ def thermal_dataset(
 
     trackers = tracker_of(checkpoint=save, checkpoint_every=checkpoint_every, tracker=tracker)
     try:
-        run = brownian(params, float(t_out[-1]), dt, params.temperature, seed, grid, n_out, y0, resume=resume, tracker=trackers)
+        scheme = DEFAULT_SCHEME if before is None else before.scheme  # a resumed run keeps its scheme
+        run = brownian(params, float(t_out[-1]), dt, params.temperature, seed, grid, n_out, y0, scheme, resume, tracker=trackers)
     except BrownianStopped as stop:
         failure = SolverFailure(str(stop), Trajectory(stop.run.t, stop.run.states, t_out, StepperState(), {}, INTERRUPTED, str(stop)))
         failure.dataset = dataset(stop.run, INTERRUPTED, str(stop), time.perf_counter() - start)
