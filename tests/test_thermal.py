@@ -192,6 +192,23 @@ def test_tangent_correlation_decays_with_the_persistence_length(temperature):
     assert abs(l_p * temperature - 1.0) < 0.03, l_p
 
 
+@pytest.mark.slow
+def test_redrawn_midpoint_is_closer_to_boltzmann_than_the_shifted_scheme():
+    """l_p = L, N = 10, dt = 1e-4, 1 T: the default scheme's fitted l_p and rod-summed curvature
+    variance (over Boltzmann's kB T sum dn) are closer to 1 than the shifted scheme's, which is off
+    by more than 5% in both (docs/theory.md: neither has a weak order yet; at dt = 1e-3 the two
+    differ by less than one run's scatter, 5%)."""
+    grid, temperature, dt = Grid(10), 1.0, 1e-4
+    errors = {}
+    for scheme in ("midpoint-redraw", "shifted-euler"):
+        states = brownian(Params(), 1.0, dt, temperature, seed=40, grid=grid, n_out=1000, scheme=scheme).states[200:]
+        l_p = persistence_length(tangent_correlation(states, grid, 5), grid.dm[0]) * temperature
+        summed = np.einsum("tia,i->ta", states.reshape(len(states), grid.n_interior, 6)[:, :, 4:], grid.dn)
+        errors[scheme] = np.abs([l_p - 1.0, summed.var(axis=0).mean() / (temperature * grid.dn.sum()) - 1.0])
+    assert np.all(errors["midpoint-redraw"] < errors["shifted-euler"]), errors
+    assert np.all(errors["shifted-euler"] > 0.05), errors
+
+
 def test_summary_of_a_thermal_run_reports_equipartition_not_drift_speeds(tmp_path):
     """Through the CLI: a thermal run's stored v, Omega are the drift at noisy states, so summary
     leaves every speed, rate, period and exponent None (with a note) and reports the energy per

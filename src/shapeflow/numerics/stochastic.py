@@ -53,7 +53,7 @@ from shapeflow.numerics.linalg import bt_factor, bt_solve
 #: midpoint step of the stiff limit with the unresolved modes redrawn (:data:`REDRAWN`).
 SCHEMES: dict[str, tuple[float, float]] = {"midpoint-redraw": (0.5, 0.0), "shifted-euler": (1.0, 1.0),
                                            "midpoint": (0.5, 0.0), "euler": (1.0, 0.0)}  # fmt: skip
-#: The schemes that redraw the unresolved modes before each step (see :func:`redraw`).
+#: The schemes that take the unresolved modes out of each step and redraw them (see :func:`run_steps`).
 REDRAWN = frozenset({"midpoint-redraw"})
 #: Newton: converged when the largest correction, in units of the state's thermal scale, is below this.
 NEWTON_TOL = 1e-9
@@ -260,10 +260,11 @@ def midpoint_chain(y, dn, out):
     out[0, :] = 0.0
     for k in range(1, out.shape[0]):
         b, d = 6 * (k - 1), dn[k - 1]
-        half = Q @ _rotation(0.5 * d * y[b + 3], 0.5 * d * y[b + 4], 0.5 * d * y[b + 5])
+        E = _rotation(0.5 * d * y[b + 3], 0.5 * d * y[b + 4], 0.5 * d * y[b + 5])
+        half = Q @ E
         for a in range(3):
             out[k, a] = out[k - 1, a] + d * (half[a, 0] * (1.0 + y[b]) + half[a, 1] * y[b + 1] + half[a, 2] * y[b + 2])
-        Q = half @ _rotation(0.5 * d * y[b + 3], 0.5 * d * y[b + 4], 0.5 * d * y[b + 5])
+        Q = half @ E
 
 
 @njit(cache=True, error_model="numpy")
