@@ -2,7 +2,7 @@
 modes at equilibrium), its steps, wall time and cost per step, against the deterministic
 RODAS5 stepper on the same machine (the paper's U-shape to t = 0.5, per accepted step).
 
-Run: PYTHONPATH=src python benchmarks/bench_thermal.py [--repeats 3]; writes
+Run: PYTHONPATH=src python benchmarks/bench_thermal.py [--repeats 3] [--scheme midpoint-redraw]; writes
 benchmarks/results/thermal.json. Medians of interleaved repeats; the machine may be shared.
 """
 
@@ -16,12 +16,13 @@ from pathlib import Path
 import numpy as np
 
 import shapeflow as sf
-from shapeflow.solve.brownian import brownian
+from shapeflow.numerics.stochastic import SCHEMES
+from shapeflow.solve.brownian import DEFAULT_SCHEME, brownian
 
 
-def thermal(dt: float) -> dict[str, float]:
+def thermal(dt: float, scheme: str) -> dict[str, float]:
     start = time.perf_counter()
-    run = brownian(sf.Params(), 1.0, dt, temperature=0.2, seed=1, grid=sf.Grid(100))
+    run = brownian(sf.Params(), 1.0, dt, temperature=0.2, seed=1, grid=sf.Grid(100), scheme=scheme)
     wall = time.perf_counter() - start
     steps = len(run.energies)
     return {"wall_s": wall, "steps": steps, "per_step_ms": 1e3 * wall / steps,
@@ -37,18 +38,19 @@ def deterministic() -> dict[str, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--scheme", default=DEFAULT_SCHEME, choices=SCHEMES)
     args = parser.parse_args()
-    thermal(1e-3), deterministic()  # compile (cached afterwards)
+    thermal(1e-3, args.scheme), deterministic()  # compile (cached afterwards)
     rows: dict[str, list[dict[str, float]]] = {"thermal_dt_1e-4": [], "thermal_dt_1e-3": [], "rodas5_u_shape": []}
     for _ in range(args.repeats):
-        rows["thermal_dt_1e-4"].append(thermal(1e-4))
-        rows["thermal_dt_1e-3"].append(thermal(1e-3))
+        rows["thermal_dt_1e-4"].append(thermal(1e-4, args.scheme))
+        rows["thermal_dt_1e-3"].append(thermal(1e-3, args.scheme))
         rows["rodas5_u_shape"].append(deterministic())
     result = {name: {key: float(np.median([r[key] for r in runs])) for key in runs[0]} for name, runs in rows.items()}
     base = result["rodas5_u_shape"]["per_step_ms"]
     for name in ("thermal_dt_1e-4", "thermal_dt_1e-3"):
         result[name]["cost_per_step_vs_rodas5"] = result[name]["per_step_ms"] / base
-    result["note"] = "medians of interleaved repeats on a shared 2-core machine; thermal: kB T = 0.2, N = 100, 1 T"
+    result["note"] = f"medians of interleaved repeats on a shared 2-core machine; thermal: kB T = 0.2, N = 100, 1 T, scheme {args.scheme}"
     out = Path(__file__).parent / "results" / "thermal.json"
     out.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps(result, indent=2))

@@ -183,18 +183,19 @@ def test_bad_thermal_arguments_are_refused_by_name(arg, value):
 @pytest.mark.slow
 @pytest.mark.parametrize("temperature", [1.0, 0.2, 0.02])
 def test_tangent_correlation_decays_with_the_persistence_length(temperature):
-    """<t(0) . t(s)> = exp(-s / l_p), l_p = kR_perp / kB T: the fitted l_p within 3% at l_p = L, 5 L, 50 L.
+    """<t(0) . t(s)> = exp(-s / l_p), l_p = kR_perp / kB T: the fitted l_p within 3% at l_p = L, 5 L, 50 L
+    with the scheme for passive rods, ``midpoint-redraw`` (the default's l_p is 14-34% short at L, 5 L).
     40 T: the fit's spread over seeds is 4.7% for 2 T at l_p = L (the slowest bending mode relaxes
     in 1/500 T), 1% for 40 T."""
     grid = Grid(50)
-    run = brownian(Params(), 40.0, 1e-3, temperature, seed=21, grid=grid, n_out=4000)
+    run = brownian(Params(), 40.0, 1e-3, temperature, seed=21, grid=grid, n_out=4000, scheme="midpoint-redraw")
     l_p = persistence_length(tangent_correlation(run.states[800:], grid, 25), grid.dm[0])
     assert abs(l_p * temperature - 1.0) < 0.03, l_p
 
 
 @pytest.mark.slow
 def test_redrawn_midpoint_is_closer_to_boltzmann_than_the_shifted_scheme():
-    """l_p = L, N = 10, dt = 1e-4, 1 T: the default scheme's fitted l_p and rod-summed curvature
+    """l_p = L, N = 10, dt = 1e-4, 1 T: ``midpoint-redraw``'s fitted l_p and rod-summed curvature
     variance (over Boltzmann's kB T sum dn) are closer to 1 than the shifted scheme's, which is off
     by more than 5% in both (docs/theory.md: neither has a weak order yet; at dt = 1e-3 the two
     differ by less than one run's scatter, 5%)."""

@@ -12,14 +12,16 @@ standard deviation sqrt(kB T / (k dn)), :func:`shapeflow.model.noise.equilibrium
 with the kinematics, and so the noise, always at the midpoint of the step (Stratonovich); the
 stiff drift velocities cancel most of xi, which they can only do through the same A. Members:
 
-- ``midpoint-redraw`` (theta = 1/2, c = 0), the default: the midpoint step of the stiff limit
+- ``midpoint-redraw`` (theta = 1/2, c = 0), for passive rods: the midpoint step of the stiff limit
   with the unresolved modes taken out of the dynamics (:func:`run_steps`): the stiff fields and
   the bending modes that relax faster than 1 / dt (:func:`shapeflow.model.noise.fast_modes`) are
   0 during the step and redrawn from Boltzmann after it (a Gibbs move), the first cell's pose
   re-placed without net force and torque (:func:`replace_pose`). Redrawing those modes through the
   kinematics, as the shifted scheme does, moves the resolved ones through the cross products of
-  A and gives the wrong stationary curvature at strong noise (docs/theory.md).
-- ``SHIFTED_EULER`` (theta = 1, c = 1): implicit in the drift and L-stable, with
+  A and gives the wrong stationary curvature at strong noise (docs/theory.md). Not the default:
+  the redraw is from the passive Boltzmann distribution, so it erases what an active shape has
+  in the fast modes (a thermal U-shape swims 13% slow).
+- ``SHIFTED_EULER`` (theta = 1, c = 1), the default: implicit in the drift and L-stable, with
   the stresses taken at y1 - s. For a linear gradient system dy = -M H y dt + sqrt(2 kB T M) dW
   its stationary covariance is exactly kB T H^-1 at any step (the shift adds the noise
   kB T dt^2 M H M that backward Euler lacks), and a stiff mode is redrawn from its Boltzmann
@@ -49,7 +51,7 @@ from shapeflow.model.ends import PAPER_ENDS
 from shapeflow.model.noise import N_STIFF, elastic_energies, gradient_velocities
 from shapeflow.numerics.linalg import bt_factor, bt_solve
 
-#: The schemes, as (theta, c) of the module text; ``midpoint-redraw`` (the default) is the
+#: The schemes, as (theta, c) of the module text; ``midpoint-redraw`` (passive rods) is the
 #: midpoint step of the stiff limit with the unresolved modes redrawn (:data:`REDRAWN`).
 SCHEMES: dict[str, tuple[float, float]] = {"midpoint-redraw": (0.5, 0.0), "shifted-euler": (1.0, 1.0),
                                            "midpoint": (0.5, 0.0), "euler": (1.0, 0.0)}  # fmt: skip

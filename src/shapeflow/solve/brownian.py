@@ -2,8 +2,8 @@
 (docs/theory.md, "Thermal fluctuations").
 
 ``brownian(params, t_end, dt, temperature, seed)`` integrates with fixed steps dt from the
-straight rod (or ``y0``) with the scheme ``midpoint-redraw`` (or another of
-:data:`shapeflow.numerics.stochastic.SCHEMES`), draws the noise from numpy's PCG64 generator seeded with ``seed`` (the
+straight rod (or ``y0``) with the scheme ``shifted-euler`` (or another of
+:data:`shapeflow.numerics.stochastic.SCHEMES`; ``midpoint-redraw`` for passive equilibrium at strong noise), draws the noise from numpy's PCG64 generator seeded with ``seed`` (the
 same seed gives the same run to the bit; the generator's state is returned, so a run can be
 continued exactly, see ``resume``), and returns the states at ``n_out`` equally spaced output times and the
 elastic energy per field after every step. A step whose Newton iteration fails is retried as
@@ -36,7 +36,7 @@ DEFAULT_DT = 1e-4
 #: Steps drawn and integrated per compiled call.
 CHUNK = 500
 #: The default scheme (:data:`shapeflow.numerics.stochastic.SCHEMES`).
-DEFAULT_SCHEME = "midpoint-redraw"
+DEFAULT_SCHEME = "shifted-euler"
 #: Halvings of a failed step allowed before the run is given up.
 MAX_HALVINGS = 6
 
