@@ -1,4 +1,4 @@
-"""Stiffly accurate, L-stable Rosenbrock methods (RODAS4 and RODAS5), compiled, for any model.
+"""Rosenbrock methods (RODAS4, RODAS5) and Rosenbrock-W methods (ROS34PW2, ROS34PW3), compiled, for any model.
 
 Hairer & Wanner, *Solving ODEs II* (1996), Sec. IV.7, in the transformed form where each
 stage solves (I / (gamma h) - J) k_i = ... (:class:`Tableau`). RODAS5 (Di Marzo 1993,
@@ -18,6 +18,13 @@ tangent vectors of the variational equation w' = J(y) w with the trajectory (the
 Jacobian [[J, 0], [J'(y)[w], J]] reuses the one factorisation; see :func:`advance`), and
 returns to the caller after a given number of steps so that it can poll for signals; none of
 these changes the trajectory.
+
+A Rosenbrock-W method keeps its order for any matrix A in place of J (Steihaug & Wolfbrandt
+1979; Hairer & Wanner IV.7, "W-methods"), so it may keep a Jacobian and its factorisation over
+several steps (:class:`Reuse`): the factorisation of I / (gamma h_lu) - J made at the step h_lu
+serves a step h as the W-method with A = (h_lu / h) J, whose stage increments are (h / h_lu)
+times the old matrix's solutions. The RODAS methods lose order with such an A (they satisfy the
+W-conditions only to order 1), so their policy is :data:`EVERY_STEP`, which is the plain method.
 """
 
 from __future__ import annotations
@@ -32,12 +39,16 @@ from shapeflow.numerics.linalg import BLOCK, bt_factor, bt_solve
 
 
 class Tableau(NamedTuple):
-    """A stiffly accurate Rosenbrock method in the transformed form (Hairer & Wanner IV.7).
+    """A Rosenbrock method in the transformed form (Hairer & Wanner IV.7).
 
     Stage i solves (I / (gamma h) - J) k_i = rhs(t + c_i h, y + sum_j a_ij k_j)
-    + sum_j (C_ij / h) k_j + h d_i dF/dt. The new solution is y + sum_j a_sj k_j + k_s,
-    the embedded one leaves out k_s, so k_s is the error estimate.
-    a, C (s, s): strictly lower triangular; c, d (s,); order: of the embedded solution + 1.
+    + sum_j (C_ij / h) k_j + h d_i dF/dt. The new solution is y + sum_j b_j k_j, the error
+    estimate sum_j e_j k_j (for a stiffly accurate method of the RODAS kind b = (a_s1 ..
+    a_s,s-1, 1) and e = (0 .. 0, 1): the embedded solution is the last stage's point).
+    a, C (s, s): strictly lower triangular; c, d, b, e (s,). order: the classical order of the
+    new solution; embedded: that of the solution the error estimate compares it with (the
+    step-size controller's exponent is 1 / (embedded + 1)); w_order: the order kept for any
+    matrix in place of J (the W-conditions; 0: none beyond consistency, not a W-method).
     """
 
     name: str
@@ -47,6 +58,10 @@ class Tableau(NamedTuple):
     c: np.ndarray
     d: np.ndarray
     order: int
+    b: np.ndarray
+    e: np.ndarray
+    embedded: int
+    w_order: int
 
 
 def _lower(rows: list[list[float]]) -> np.ndarray:
@@ -66,8 +81,39 @@ def _stiffly_accurate(a_last: list[float], s: int) -> list[list[float]]:
     return rows
 
 
+def _rodas(name: str, gamma: float, a: np.ndarray, C: np.ndarray, c: np.ndarray, d: np.ndarray, order: int) -> Tableau:
+    """A stiffly accurate method whose embedded solution is its last stage's point."""
+    s = c.shape[0]
+    b = a[s - 1].copy()
+    b[s - 1] = 1.0
+    e = np.zeros(s)
+    e[s - 1] = 1.0
+    return Tableau(name, gamma, a, C, c, d, order, b, e, order - 1, 0)
+
+
+def transformed(
+    name: str, alpha: np.ndarray, Gamma: np.ndarray, b: np.ndarray, b_hat: np.ndarray, orders: tuple[int, int, int]
+) -> Tableau:
+    """The transformed form of a method given as published (Hairer & Wanner IV.7, Eq. 7.4):
+    stage k_i = h f(y + sum_j alpha_ij k_j) + h J sum_j Gamma_ij k_j (Gamma lower triangular
+    with the diagonal gamma), new solution y + sum b_i k_i, embedded y + sum b_hat_i k_i.
+    With G = Gamma^-1: a = alpha G, C = diag(1 / gamma) - G, weights b G and (b - b_hat) G,
+    c = alpha 1, d = Gamma 1. orders: (classical, embedded, W-order)."""
+    gamma = float(Gamma[0, 0])
+    G = np.linalg.inv(Gamma)
+    s = b.shape[0]
+    C = np.tril(np.eye(s) / gamma - G, -1)
+    return Tableau(name, gamma, np.tril(alpha @ G, -1), C, alpha.sum(axis=1), Gamma.sum(axis=1), orders[0],
+                   b @ G, (b - b_hat) @ G, orders[1], orders[2])  # fmt: skip
+
+
+def _classical(lower: list[list[float]], gamma: float) -> np.ndarray:
+    """A lower-triangular (s, s) matrix from its rows below the diagonal, with gamma on it."""
+    return _lower(lower) + gamma * np.eye(len(lower) + 1)
+
+
 #: RODAS4: Hairer & Wanner (1996), the coefficient set of their code RODAS.
-RODAS4 = Tableau(
+RODAS4 = _rodas(
     "RODAS4",
     0.25,
     _lower(
@@ -94,7 +140,7 @@ RODAS4 = Tableau(
 
 #: RODAS5: Di Marzo (1993), order 5(4), eight stages; coefficients as tabulated in
 #: Hairer & Wanner's transformed form.
-RODAS5 = Tableau(
+RODAS5 = _rodas(
     "RODAS5",
     0.19,
     _lower(
@@ -127,8 +173,83 @@ RODAS5 = Tableau(
     5,
 )
 
+#: ROS34PW2: Rang & Angermann, BIT 45 (2005) 761-787, the stiffly accurate L-stable W-method of
+#: order 3 (embedded 2), four stages; published as (alpha, Gamma, b, b_hat).
+_PW2_GAMMA = 4.3586652150845900e-01
+ROS34PW2 = transformed(
+    "ROS34PW2",
+    _lower([[8.7173304301691801e-01], [8.4457060015369423e-01, -1.1299064236484185e-01], [0.0, 0.0, 1.0]]),
+    _classical(
+        [
+            [-8.7173304301691801e-01],
+            [-9.0338057013044082e-01, 5.4180672388095326e-02],
+            [2.4212380706095346e-01, -1.2232505839045147e00, 5.4526025533510214e-01],
+        ],
+        _PW2_GAMMA,
+    ),
+    np.array([2.4212380706095346e-01, -1.2232505839045147e00, 1.5452602553351020e00, _PW2_GAMMA]),
+    np.array([3.7810903145819369e-01, -9.6042292212423178e-02, 0.5, 2.1793326075422950e-01]),
+    (3, 2, 3),
+)
+
+#: ROS34PW3: Rang & Angermann (2005), the A-stable method of classical order 4 and W-order 3
+#: (|R(inf)| = 0.63), four stages; its embedded solution is of order 2 (computed by the tests).
+_PW3_GAMMA = 1.0685790213016289
+ROS34PW3 = transformed(
+    "ROS34PW3",
+    _lower(
+        [
+            [2.5155456020628817],
+            [5.0777280103144085e-01, 0.75],
+            [1.3959081404277204e-01, -3.3111001065419338e-01, 8.2040559712714178e-01],
+        ]
+    ),
+    _classical(
+        [
+            [-2.5155456020628817],
+            [-8.7991339217106512e-01, -9.6014187766190695e-01],
+            [-4.1731389379448741e-01, 4.1091047035857703e-01, -1.3558873204765276],
+        ],
+        _PW3_GAMMA,
+    ),
+    np.array([2.2047681286931747e-01, 2.7828278331185935e-03, 7.1844787635140066e-03, 7.6955588053404989e-01]),
+    np.array([3.1300297285209688e-01, -2.8946895245112692e-01, 9.7646597959903003e-01, 0.0]),
+    (4, 2, 3),
+)
+
 #: The methods by name (``SolverSettings.method``).
-METHODS = {"rodas4": RODAS4, "rodas5": RODAS5}
+METHODS = {"rodas4": RODAS4, "rodas5": RODAS5, "ros34pw2": ROS34PW2, "ros34pw3": ROS34PW3}
+
+
+class Reuse(NamedTuple):
+    """When the stepper makes a new Jacobian and a new factorisation.
+
+    max_age: accepted steps one Jacobian serves (1: a new one after every accepted step);
+    ratio_lo, ratio_hi: a step h uses the factorisation made at h_lu while ratio_lo <= h / h_lu
+    <= ratio_hi (as the W-method with A = (h_lu / h) J), else it refactors with the same
+    Jacobian; a rejected step gets a new Jacobian if its Jacobian is from an earlier step.
+    """
+
+    max_age: int
+    ratio_lo: float
+    ratio_hi: float
+
+    def describe(self) -> str:
+        if self.max_age == 1 and self.ratio_lo == self.ratio_hi == 1.0:
+            return "Jacobian and factorisation every step"
+        return f"Jacobian kept up to {self.max_age} steps, factorisation while h / h_lu in [{self.ratio_lo:g}, {self.ratio_hi:g}]"
+
+
+#: The plain Rosenbrock step: a new Jacobian after every accepted step, a factorisation every try.
+EVERY_STEP = Reuse(1, 1.0, 1.0)
+
+#: The W-methods' policy, chosen by measurement (``benchmarks/bench_solver.py --reuse``).
+W_REUSE = Reuse(20, 0.5, 2.0)
+
+
+def default_reuse(tableau: Tableau) -> Reuse:
+    """The policy a method runs with: :data:`W_REUSE` for a W-method, else :data:`EVERY_STEP`."""
+    return W_REUSE if tableau.w_order >= 2 else EVERY_STEP
 
 SAFETY = 0.9
 FAC_MIN = 0.2  # h_new / h >= FAC_MIN
@@ -145,9 +266,9 @@ STATUS_TEXT = {
     NOT_FINITE: "the solution became non-finite (NaN/inf) and step reduction did not cure it",
 }
 
-# stats slots
-S_STEPS, S_REJECT, S_RHS, S_JAC, S_LU, S_SOLVE = range(6)
-N_STATS = 6
+# stats slots (S_REUSED: step tries that used an earlier step's factorisation)
+S_STEPS, S_REJECT, S_RHS, S_JAC, S_LU, S_SOLVE, S_REUSED = range(7)
+N_STATS = 7
 
 
 @njit(cache=True, error_model="numpy")
@@ -212,10 +333,22 @@ def _linearise(m, t, y, W, Jl, Jd, Ju, Hl, Hd, Hu, ft, Wt, fm, wm):
 
 
 @njit(cache=True, error_model="numpy")
-def _stages(m, t, h, y, f0, W, timed, ft, Wt, Hl, Hd, Hu, Dinv, Lc, Uc, K, KW, ys, ws, W1, a, C, c, d):
-    """The s stages of one step from (t, y) with the factorised I / (gamma h) - J (Dinv, Lc, Uc):
-    K (s, n) the increments, ys the new point (stiffly accurate: the last stage's point plus its
-    increment); per tangent vector q, KW[q] the increments and W1[q] the new vector."""
+def _combine(base, weights, K, out):
+    """out = base + sum_j weights_j K[j] (zero weights skipped, in the order of j)."""
+    out[:] = base
+    for mm in range(weights.shape[0]):
+        wm = weights[mm]
+        if wm != 0.0:
+            km = K[mm]
+            for j in range(out.shape[0]):
+                out[j] += wm * km[j]
+
+
+@njit(cache=True, error_model="numpy")
+def _stages(m, t, h, y, f0, W, timed, ft, Wt, Hl, Hd, Hu, Dinv, Lc, Uc, scale, K, KW, ys, ws, W1, a, C, c, d, b):
+    """The s stages of one step from (t, y) with the factorised I / (gamma h_lu) - J (Dinv, Lc, Uc),
+    each solve times scale = h / h_lu (1: the matrix of this step): K (s, n) the increments, ys the
+    new point y + sum b_j k_j; per tangent vector q, KW[q] the increments and W1[q] the new vector."""
     n = y.shape[0]
     s = c.shape[0]
     p = W.shape[0]
@@ -242,6 +375,8 @@ def _stages(m, t, h, y, f0, W, timed, ft, Wt, Hl, Hd, Hu, Dinv, Lc, Uc, K, KW, y
             for j in range(n):
                 k[j] += cm * km[j]
         bt_solve(Dinv, Lc, Uc, k)
+        if scale != 1.0:
+            k *= scale
         for q in range(p):
             kw = KW[q, i]
             ws[:] = W[q]
@@ -260,11 +395,11 @@ def _stages(m, t, h, y, f0, W, timed, ft, Wt, Hl, Hd, Hu, Dinv, Lc, Uc, K, KW, y
                     kw[j] += cm * KW[q, mm, j]
             _block_matvec_add(Hl[q], Hd[q], Hu[q], k, kw)
             bt_solve(Dinv, Lc, Uc, kw)
-            if i == s - 1:  # stiffly accurate, as for y below
-                for j in range(n):
-                    W1[q, j] = ws[j] + kw[j]
-    for j in range(n):  # stiffly accurate: the last stage's point plus its increment
-        ys[j] += K[s - 1, j]
+            if scale != 1.0:
+                kw *= scale
+    _combine(y, b, K, ys)
+    for q in range(p):
+        _combine(W[q], b, KW[q], W1[q])
 
 
 @njit(cache=True, error_model="numpy")
@@ -292,7 +427,7 @@ def _accepted_factor(err, h, ctrl, expo, last):
 @njit(cache=True, error_model="numpy")
 def advance(
     m, y, f0, t, h, t_stop, rtol, atol, h_max, h_min, max_steps, stats, ctrl, rec_t, rec_n, rec,
-    W, tangent_error, step_limit, gamma, a, C, c, d, order,
+    W, tangent_error, step_limit, gamma, a, C, c, d, order, b, e, max_age, ratio_lo, ratio_hi,
 ):  # fmt: skip
     """Integrate dy/dt = rhs(t, y) of the model m (:mod:`shapeflow.model.interface`) from t to
     exactly t_stop, in place.
@@ -306,7 +441,9 @@ def advance(
     method (stage k_w = M^-1 (J(Y_i) W_i + sum C k_w / h + H k_y), H = J'(y)[w], M the one
     factorised matrix), in the error norm only if ``tangent_error``; p = 0: none. The call
     returns PAUSED after ``step_limit`` accepted steps (<= 0: no limit), to let the caller poll.
-    gamma, a, C, c, d, order: the method (the fields of a :class:`Tableau`).
+    gamma, a, C, c, d, b, e: the method (the fields of a :class:`Tableau`); order: the controller's
+    (the embedded order + 1). max_age, ratio_lo, ratio_hi: when to make a new Jacobian and a new
+    factorisation (the fields of a :class:`Reuse`; both are made anew at every call).
     Returns (status, t, h) with h the step proposed for the next call.
     """
     n = y.shape[0]
@@ -323,6 +460,8 @@ def advance(
     work = np.empty((BLOCK, BLOCK))
     piv = np.empty(BLOCK, dtype=np.int64)
     K = np.empty((s, n))
+    E = np.empty(n)
+    zero = np.zeros(n)
     f1 = np.empty(n)
     ft = np.zeros(n)  # d rhs / dt at fixed y (non-autonomous problems only)
     fm = np.empty(n)
@@ -341,6 +480,10 @@ def advance(
     expo = 1.0 / order
     status = OK
     need_jac = True
+    need_lu = True
+    age = 0  # accepted steps since the Jacobian was made
+    h_lu = 0.0  # the step of the factorisation
+    ok = False
     accepted = 0
     while t < t_stop:
         if stats[S_STEPS] + stats[S_REJECT] >= max_steps:
@@ -356,30 +499,44 @@ def advance(
             stats[S_RHS] += _linearise(m, t, y, W, Jl, Jd, Ju, Hl, Hd, Hu, ft, Wt, fm, wm)
             stats[S_JAC] += 1
             need_jac = False
+            need_lu = True
+            age = 0
         h = min(h, h_max)
         h_try = h
         last = False
         if t + 1.01 * h >= t_stop:
             h = t_stop - t
             last = True
-        fac = 1.0 / (gamma * h)
-        for i in range(nb):
-            for r in range(BLOCK):
-                for q in range(BLOCK):
-                    Ad[i, r, q] = -Jd[i, r, q]
-                Ad[i, r, r] += fac
-        stats[S_LU] += 1
-        ok = bt_factor(Jl, Ad, Ju, Dinv, Lc, Uc, work, piv)
+        scale = 1.0
+        if need_lu or not (ratio_lo * h_lu <= h <= ratio_hi * h_lu):
+            fac = 1.0 / (gamma * h)
+            for i in range(nb):
+                for r in range(BLOCK):
+                    for q in range(BLOCK):
+                        Ad[i, r, q] = -Jd[i, r, q]
+                    Ad[i, r, r] += fac
+            stats[S_LU] += 1
+            ok = bt_factor(Jl, Ad, Ju, Dinv, Lc, Uc, work, piv)
+            h_lu = h
+            need_lu = not ok
+        elif h != h_lu:
+            scale = h / h_lu
+            stats[S_REUSED] += 1
+        else:
+            stats[S_REUSED] += 1
         err = np.inf
         if ok:
-            _stages(m, t, h, y, f0, W, timed, ft, Wt, Hl, Hd, Hu, Dinv, Lc, Uc, K, KW, ys, ws, W1, a, C, c, d)
+            _stages(m, t, h, y, f0, W, timed, ft, Wt, Hl, Hd, Hu, Dinv, Lc, Uc, scale, K, KW, ys, ws, W1, a, C, c, d, b)
             stats[S_RHS] += s - 1
             stats[S_SOLVE] += s * (1 + p)
-            err = _error_norm(K[s - 1], y, ys, rtol, atol)
+            _combine(zero, e, K, E)
+            err = _error_norm(E, y, ys, rtol, atol)
             if tangent_error:
                 for q in range(p):
-                    err = max(err, _error_norm(KW[q, s - 1], W[q], W1[q], rtol, atol))
+                    _combine(zero, e, KW[q], E)
+                    err = max(err, _error_norm(E, W[q], W1[q], rtol, atol))
         if np.isfinite(err) and err <= 1.0:
+            model.set_time(m, t + h)
             model.rhs(m, ys, f1)  # rhs at the new point: next step's first stage
             stats[S_RHS] += 1
             if not np.all(np.isfinite(f1)):
@@ -387,6 +544,7 @@ def advance(
         if not np.isfinite(err):
             model.set_time(m, t)
             stats[S_REJECT] += 1
+            need_jac = age > 0
             h *= 0.1
             if h < h_min:
                 status = NOT_FINITE
@@ -406,12 +564,14 @@ def advance(
                 rec_t[q] = t
                 model.record(m, y, f1, rec, q)
                 rec_n[0] = q + 1
-            need_jac = True
+            age += 1
+            need_jac = age >= max_age
             # a step clipped to t_stop says little about the next: keep the planned one
             h = h_try if last else h / fac_new
         else:
             model.set_time(m, t)
             stats[S_REJECT] += 1
+            need_jac = age > 0
             h = h / _factor(err, expo)
             if h < h_min:
                 status = STEP_COLLAPSE

@@ -38,7 +38,8 @@ class SolverSettings:
     max_strain: largest |h - e1| component accepted at an output (beyond it the harmonic
         elasticity of the model is meaningless and the run stops as failed).
     chunk: outputs between progress reports.
-    method: the Rosenbrock method, one of :data:`shapeflow.numerics.rodas.METHODS`.
+    method: the Rosenbrock method, one of :data:`shapeflow.numerics.rodas.METHODS` (the W-methods
+        ros34pw2, ros34pw3 keep a Jacobian over several steps, :func:`shapeflow.numerics.rodas.default_reuse`).
     """
 
     rtol: float = 1e-6
@@ -94,7 +95,10 @@ class StepperState:
 
     @classmethod
     def from_dict(cls, d: dict) -> "StepperState":
-        return cls(int(d["i_out"]), float(d["h"]), np.array(d["ctrl"], float), np.array(d["stats"], np.int64), float(d["wall_s"]))
+        stats = np.zeros(rodas.N_STATS, dtype=np.int64)
+        stored = np.array(d["stats"], np.int64)  # a file written before a counter was added has fewer
+        stats[: stored.size] = stored
+        return cls(int(d["i_out"]), float(d["h"]), np.array(d["ctrl"], float), stats, float(d["wall_s"]))
 
 
 #: Run status values: finished, stopped by the solver, stopped by a signal or a caller.

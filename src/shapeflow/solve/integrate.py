@@ -85,16 +85,23 @@ def _warm_up() -> None:
         for p in (0, 1):
             rodas.advance(
                 rod(table, grid, 0.0), y.copy(), f.copy(), 0.0, 1e-6, 1e-5, 1e-6, 1e-9, math.inf, 1e-14, 100, stats,
-                np.zeros(2), *StepRecord(4).buffers(), np.ones((p, y.size)), False, 0, *_method(rodas.RODAS4),
+                np.zeros(2), *StepRecord(4).buffers(), np.ones((p, y.size)), False, 0, *_method(rodas.RODAS4, rodas.EVERY_STEP),
             )  # fmt: skip
 
 
-def _method(tableau: rodas.Tableau) -> tuple:
-    """The trailing arguments of :func:`shapeflow.numerics.rodas.advance` for a method."""
-    return tableau.gamma, tableau.a, tableau.C, tableau.c, tableau.d, tableau.order
+def _method(tableau: rodas.Tableau, reuse: rodas.Reuse) -> tuple:
+    """The trailing arguments of :func:`shapeflow.numerics.rodas.advance` for a method and its
+    Jacobian policy."""
+    t = tableau
+    return (t.gamma, t.a, t.C, t.c, t.d, t.embedded + 1, t.b, t.e, *reuse)
 
 
-def _stats(state: StepperState, t: float, tableau: rodas.Tableau) -> dict[str, object]:
+def _method_text(tableau: rodas.Tableau) -> str:
+    kind = "Rosenbrock" if tableau.w_order < 2 else f"Rosenbrock-W (W-order {tableau.w_order})"
+    return f"{tableau.name} ({kind} {tableau.order}({tableau.embedded}), analytic block-tridiagonal Jacobian)"
+
+
+def _stats(state: StepperState, t: float, tableau: rodas.Tableau, reuse: rodas.Reuse) -> dict[str, object]:
     st = state.stats
     return {
         "solver_wall_s": state.wall_s,
@@ -104,9 +111,11 @@ def _stats(state: StepperState, t: float, tableau: rodas.Tableau) -> dict[str, o
         "n_jac_evals": int(st[rodas.S_JAC]),
         "n_lu": int(st[rodas.S_LU]),
         "n_solves": int(st[rodas.S_SOLVE]),
+        "n_factor_reused": int(st[rodas.S_REUSED]),
         "last_step": state.h,
         "t_reached": t,
-        "method": f"{tableau.name} (Rosenbrock {tableau.order}({tableau.order - 1}), analytic block-tridiagonal Jacobian)",
+        "method": _method_text(tableau),
+        "jacobian_reuse": reuse.describe(),
     }
 
 
@@ -151,6 +160,7 @@ def integrate(
     checkpoint_every: float | None = None,
     should_stop: Callable[[], str | None] | None = None,
     tracker: Tracker | None = None,
+    reuse: rodas.Reuse | None = None,
 ) -> Trajectory:
     """Integrate from y0 at t_out[0] and return the states at all of ``t_out``.
 
@@ -163,7 +173,9 @@ def integrate(
     request stops the run, which is returned as of its last output (exactly resumable). The hooks
     progress(t), checkpoint(partial trajectory) at the first output at or after every multiple of
     ``checkpoint_every`` [T] and should_stop() -> reason or None are adapted to trackers
-    (:func:`shapeflow.solve.tracking.tracker_of`) and join ``tracker``. Raises
+    (:func:`shapeflow.solve.tracking.tracker_of`) and join ``tracker``. reuse: when to make a
+    new Jacobian and factorisation (default: the method's, :func:`shapeflow.numerics.rodas.default_reuse`;
+    for measurements). Raises
     :class:`SolverFailure` (carrying the partial trajectory) when the stepper fails, the state
     leaves the model's validity, or the run is stopped. With ``params.hydro == 'sbt'`` the run is
     scipy's BDF with a dense Jacobian instead (:func:`_integrate_sbt`).
@@ -193,7 +205,8 @@ def integrate(
         y = Y[state.i_out - 1].copy()
     _warm_up()
     tableau = rodas.METHODS[settings.method]
-    method = _method(tableau)
+    reuse = rodas.default_reuse(tableau) if reuse is None else reuse
+    method = _method(tableau, reuse)
     t = float(t_out[state.i_out - 1])
     model = rod(table, grid, t, params)  # its coefficients: a working copy the stepper rewrites
     f = rhs(y, model.coef, grid.dm, grid.dn, model.ends)
@@ -205,7 +218,7 @@ def integrate(
 
     def partial(status: str, message: str) -> Trajectory:
         i = state.i_out
-        return Trajectory(t_out[:i].copy(), Y[:i].copy(), t_out, state, _stats(state, t, tableau), status, message, record)
+        return Trajectory(t_out[:i].copy(), Y[:i].copy(), t_out, state, _stats(state, t, tableau, reuse), status, message, record)
 
     def step(limit: int) -> tuple[int, float, float]:
         return rodas.advance(
@@ -248,7 +261,7 @@ def integrate(
         last_poll = time.perf_counter()
         if reason is not None and state.i_out < t_out.size:
             raise SolverFailure(*_failure(partial, INTERRUPTED, f"run interrupted at t={t:.6g} ({reason})"))
-    return Trajectory(t_out.copy(), Y, t_out, state, _stats(state, t, tableau), record=record)
+    return Trajectory(t_out.copy(), Y, t_out, state, _stats(state, t, tableau, reuse), record=record)
 
 
 def tangent_flow(
@@ -260,12 +273,15 @@ def tangent_flow(
     settings: SolverSettings = SolverSettings(),
     table: CoefficientTable | None = None,
     tangent_error: bool = False,
+    reuse: rodas.Reuse | None = None,
 ) -> Iterator[tuple[float, np.ndarray, np.ndarray]]:
     """Integrate the trajectory from y0 at times[0] together with the tangent vectors W (p, 6 (N-1))
     of the variational equation w' = J(y) w, by the same Rosenbrock method (exact analytic
     Jacobian; :func:`shapeflow.numerics.rodas.advance`). Yields (t, y, W) at each of times[1:]; the caller
     may rescale or orthonormalise W in place before the next. Step sizes follow y alone (the
-    trajectory is then that of a plain run), or y and w if ``tangent_error``. Raises
+    trajectory is then that of a plain run), or y and w if ``tangent_error``. A W-method keeps the
+    augmented Jacobian [[J, 0], [J'(y)[w], J]] over steps as it keeps J (its order holds for any
+    matrix); reuse as for :func:`integrate`. Raises
     :class:`SolverFailure` if the stepper fails."""
     if params.has_fields:
         raise ParameterError(
@@ -281,6 +297,7 @@ def tangent_flow(
         raise ParameterError(f"tangent vectors must be a C-contiguous array (p, {y.size}); got {W.shape}")
     _warm_up()
     tableau = rodas.METHODS[settings.method]
+    reuse = rodas.default_reuse(tableau) if reuse is None else reuse
     t, state = float(times[0]), StepperState(h=float(settings.h0))
     model = rod(table, grid, t, params, channels=False)
     f = rhs(y, model.coef, grid.dm, grid.dn, model.ends)
@@ -288,11 +305,11 @@ def tangent_flow(
     for k in range(1, times.size):
         status, t, state.h = rodas.advance(
             model, y, f, t, state.h, float(times[k]), settings.rtol, settings.atol, settings.h_max, settings.h_min,
-            settings.max_steps, state.stats, state.ctrl, *no_record, W, tangent_error, 0, *_method(tableau),
+            settings.max_steps, state.stats, state.ctrl, *no_record, W, tangent_error, 0, *_method(tableau, reuse),
         )  # fmt: skip
         if status != rodas.OK:
             message = _diagnosis(status, t, state.h, y, f, grid, Layout.of(grid, params).first)
-            stopped = Trajectory(np.array([t]), y[None].copy(), times, state, _stats(state, t, tableau), FAILED, message)
+            stopped = Trajectory(np.array([t]), y[None].copy(), times, state, _stats(state, t, tableau, reuse), FAILED, message)
             raise SolverFailure(message, stopped)
         yield t, y, W
 
