@@ -287,7 +287,10 @@ def run(
     rtol: Annotated[float, typer.Option(help="Relative tolerance.")] = 1e-6,
     atol: Annotated[float, typer.Option(help="Absolute tolerance.")] = 1e-9,
     method: Annotated[
-        Optional[str], typer.Option(help=f"Time stepper: rodas5 (order 5) or rodas4 (order 4) [default: {METHOD}].")
+        Optional[str], typer.Option(
+            help="Time stepper: rodas5 (order 5), rodas4 (order 4), or the Rosenbrock-W methods ros34pw2 (order 3) and "
+            f"ros34pw3 (order 4, 3 with an old Jacobian), which keep the Jacobian over steps [default: {METHOD}]."
+        )
     ] = None,
     t_end: Annotated[
         Optional[float],

@@ -217,8 +217,12 @@ ROS34PW3 = transformed(
     (4, 2, 3),
 )
 
-#: The methods by name (``SolverSettings.method``).
-METHODS = {"rodas4": RODAS4, "rodas5": RODAS5, "ros34pw2": ROS34PW2, "ros34pw3": ROS34PW3}
+#: The Rosenbrock methods by name: a new Jacobian every step (they need the exact one).
+METHODS = {"rodas4": RODAS4, "rodas5": RODAS5}
+#: The Rosenbrock-W methods by name: they keep a Jacobian over steps (:data:`W_REUSE`).
+W_METHODS = {"ros34pw2": ROS34PW2, "ros34pw3": ROS34PW3}
+#: Every method by name (``SolverSettings.method``).
+ALL_METHODS = {**METHODS, **W_METHODS}
 
 
 class Reuse(NamedTuple):
@@ -227,29 +231,34 @@ class Reuse(NamedTuple):
     max_age: accepted steps one Jacobian serves (1: a new one after every accepted step);
     ratio_lo, ratio_hi: a step h uses the factorisation made at h_lu while ratio_lo <= h / h_lu
     <= ratio_hi (as the W-method with A = (h_lu / h) J), else it refactors with the same
-    Jacobian; a rejected step gets a new Jacobian if its Jacobian is from an earlier step.
+    Jacobian; a rejected step gets a new Jacobian if its Jacobian is from an earlier step, and
+    so does the step after an accepted one whose error norm exceeded err_refresh.
     """
 
     max_age: int
     ratio_lo: float
     ratio_hi: float
+    err_refresh: float = np.inf
 
     def describe(self) -> str:
         if self.max_age == 1 and self.ratio_lo == self.ratio_hi == 1.0:
             return "Jacobian and factorisation every step"
-        return f"Jacobian kept up to {self.max_age} steps, factorisation while h / h_lu in [{self.ratio_lo:g}, {self.ratio_hi:g}]"
+        return (f"Jacobian kept up to {self.max_age} steps (new after a rejection or an error norm > {self.err_refresh:g}), "
+                f"factorisation while h / h_lu in [{self.ratio_lo:g}, {self.ratio_hi:g}]")
 
 
 #: The plain Rosenbrock step: a new Jacobian after every accepted step, a factorisation every try.
 EVERY_STEP = Reuse(1, 1.0, 1.0)
 
-#: The W-methods' policy, chosen by measurement (``benchmarks/bench_solver.py --reuse``).
-W_REUSE = Reuse(20, 0.5, 2.0)
+#: The W-methods' policies: the band of h / h_lu is where the W-method with A = (h_lu / h) J and
+#: its embedded method stay A-stable (tests/test_wmethod.py); the age is chosen by measurement
+#: (``benchmarks/bench_solver.py --reuse``).
+W_REUSE = {"ROS34PW2": Reuse(20, 0.5, 1.4, 0.5), "ROS34PW3": Reuse(20, 0.7, 1.4, 0.5)}
 
 
 def default_reuse(tableau: Tableau) -> Reuse:
-    """The policy a method runs with: :data:`W_REUSE` for a W-method, else :data:`EVERY_STEP`."""
-    return W_REUSE if tableau.w_order >= 2 else EVERY_STEP
+    """The policy a method runs with: its :data:`W_REUSE` for a W-method, else :data:`EVERY_STEP`."""
+    return W_REUSE.get(tableau.name, EVERY_STEP)
 
 SAFETY = 0.9
 FAC_MIN = 0.2  # h_new / h >= FAC_MIN
@@ -427,7 +436,7 @@ def _accepted_factor(err, h, ctrl, expo, last):
 @njit(cache=True, error_model="numpy")
 def advance(
     m, y, f0, t, h, t_stop, rtol, atol, h_max, h_min, max_steps, stats, ctrl, rec_t, rec_n, rec,
-    W, tangent_error, step_limit, gamma, a, C, c, d, order, b, e, max_age, ratio_lo, ratio_hi,
+    W, tangent_error, step_limit, gamma, a, C, c, d, order, b, e, max_age, ratio_lo, ratio_hi, err_refresh, lin, ft, kept,
 ):  # fmt: skip
     """Integrate dy/dt = rhs(t, y) of the model m (:mod:`shapeflow.model.interface`) from t to
     exactly t_stop, in place.
@@ -443,27 +452,24 @@ def advance(
     returns PAUSED after ``step_limit`` accepted steps (<= 0: no limit), to let the caller poll.
     gamma, a, C, c, d, b, e: the method (the fields of a :class:`Tableau`); order: the controller's
     (the embedded order + 1). max_age, ratio_lo, ratio_hi: when to make a new Jacobian and a new
-    factorisation (the fields of a :class:`Reuse`; both are made anew at every call).
+    factorisation, err_refresh (the fields of a :class:`Reuse`). lin (LIN_ARRAYS, n_blocks, 6, 6), ft (n,), kept
+    (3,): the caller's linearisation workspace (:func:`workspace`) with the Jacobian, its
+    factorisation and d rhs / dt, and kept = (valid, age, h_lu), which carry them from one call
+    to the next (so that where the calls return does not change the trajectory); kept[0] = 0: make
+    them anew (always so with tangent vectors).
     Returns (status, t, h) with h the step proposed for the next call.
     """
     n = y.shape[0]
     nb = n // BLOCK
     s = c.shape[0]
     p = W.shape[0]
-    Jl = np.empty((nb, BLOCK, BLOCK))
-    Jd = np.empty((nb, BLOCK, BLOCK))
-    Ju = np.empty((nb, BLOCK, BLOCK))
-    Ad = np.empty((nb, BLOCK, BLOCK))
-    Dinv = np.empty((nb, BLOCK, BLOCK))
-    Lc = np.empty((nb, BLOCK, BLOCK))
-    Uc = np.empty((nb, BLOCK, BLOCK))
+    Jl, Jd, Ju, Ad, Dinv, Lc, Uc = lin[0], lin[1], lin[2], lin[3], lin[4], lin[5], lin[6]
     work = np.empty((BLOCK, BLOCK))
     piv = np.empty(BLOCK, dtype=np.int64)
     K = np.empty((s, n))
     E = np.empty(n)
     zero = np.zeros(n)
     f1 = np.empty(n)
-    ft = np.zeros(n)  # d rhs / dt at fixed y (non-autonomous problems only)
     fm = np.empty(n)
     ys = np.empty(n)
     # tangent workspaces (empty when p = 0)
@@ -479,11 +485,11 @@ def advance(
     recording = rec_t.shape[0] > 0
     expo = 1.0 / order
     status = OK
-    need_jac = True
-    need_lu = True
-    age = 0  # accepted steps since the Jacobian was made
-    h_lu = 0.0  # the step of the factorisation
-    ok = False
+    need_jac = p > 0 or kept[0] == 0.0
+    need_lu = need_jac
+    age = int(kept[1])  # accepted steps since the Jacobian was made
+    h_lu = kept[2]  # the step of the factorisation
+    ok = not need_jac
     accepted = 0
     while t < t_stop:
         if stats[S_STEPS] + stats[S_REJECT] >= max_steps:
@@ -565,7 +571,7 @@ def advance(
                 model.record(m, y, f1, rec, q)
                 rec_n[0] = q + 1
             age += 1
-            need_jac = age >= max_age
+            need_jac = age >= max_age or err > err_refresh
             # a step clipped to t_stop says little about the next: keep the planned one
             h = h_try if last else h / fac_new
         else:
@@ -576,4 +582,17 @@ def advance(
             if h < h_min:
                 status = STEP_COLLAPSE
                 break
+    kept[0] = 0.0 if (need_jac or need_lu) else 1.0
+    kept[1] = age
+    kept[2] = h_lu
     return status, t, h
+
+
+#: Arrays of a linearisation workspace: J's three block diagonals, the diagonal blocks of
+#: I / (gamma h) - J and the factors Dinv, Lc, Uc.
+LIN_ARRAYS = 7
+
+
+def workspace(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A fresh (empty) linearisation workspace (lin, ft, kept) of :func:`advance` for n unknowns."""
+    return np.empty((LIN_ARRAYS, n // BLOCK, BLOCK, BLOCK)), np.zeros(n), np.zeros(3)

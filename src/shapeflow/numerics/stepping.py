@@ -38,7 +38,7 @@ class SolverSettings:
     max_strain: largest |h - e1| component accepted at an output (beyond it the harmonic
         elasticity of the model is meaningless and the run stops as failed).
     chunk: outputs between progress reports.
-    method: the Rosenbrock method, one of :data:`shapeflow.numerics.rodas.METHODS` (the W-methods
+    method: the Rosenbrock method, one of :data:`shapeflow.numerics.rodas.ALL_METHODS` (the W-methods
         ros34pw2, ros34pw3 keep a Jacobian over several steps, :func:`shapeflow.numerics.rodas.default_reuse`).
     """
 
@@ -67,8 +67,8 @@ class SolverSettings:
             raise ParameterError(f"h_max={self.h_max} must be > 0")
         if not (np.isfinite(self.h_min) and 0 < self.h_min < self.h0):
             raise ParameterError(f"h_min={self.h_min} must be in (0, h0={self.h0})")
-        if self.method not in rodas.METHODS:
-            raise ParameterError(f"method={self.method!r} is not known; allowed: {', '.join(rodas.METHODS)}")
+        if self.method not in rodas.ALL_METHODS:
+            raise ParameterError(f"method={self.method!r} is not known; allowed: {', '.join(rodas.ALL_METHODS)}")
         if not (np.isfinite(self.max_strain) and self.max_strain > 0):
             raise ParameterError(f"max_strain={self.max_strain} must be finite and > 0")
 

@@ -86,6 +86,7 @@ def _warm_up() -> None:
             rodas.advance(
                 rod(table, grid, 0.0), y.copy(), f.copy(), 0.0, 1e-6, 1e-5, 1e-6, 1e-9, math.inf, 1e-14, 100, stats,
                 np.zeros(2), *StepRecord(4).buffers(), np.ones((p, y.size)), False, 0, *_method(rodas.RODAS4, rodas.EVERY_STEP),
+                *rodas.workspace(y.size),
             )  # fmt: skip
 
 
@@ -175,7 +176,9 @@ def integrate(
     ``checkpoint_every`` [T] and should_stop() -> reason or None are adapted to trackers
     (:func:`shapeflow.solve.tracking.tracker_of`) and join ``tracker``. reuse: when to make a
     new Jacobian and factorisation (default: the method's, :func:`shapeflow.numerics.rodas.default_reuse`;
-    for measurements). Raises
+    for measurements); a W-method keeps them across outputs, and a resumed run makes them anew, so
+    that it continues a W-method run to the tolerance rather than bit for bit (a RODAS method's
+    resume is exact). Raises
     :class:`SolverFailure` (carrying the partial trajectory) when the stepper fails, the state
     leaves the model's validity, or the run is stopped. With ``params.hydro == 'sbt'`` the run is
     scipy's BDF with a dense Jacobian instead (:func:`_integrate_sbt`).
@@ -204,7 +207,7 @@ def integrate(
         Y[: state.i_out] = done
         y = Y[state.i_out - 1].copy()
     _warm_up()
-    tableau = rodas.METHODS[settings.method]
+    tableau = rodas.ALL_METHODS[settings.method]
     reuse = rodas.default_reuse(tableau) if reuse is None else reuse
     method = _method(tableau, reuse)
     t = float(t_out[state.i_out - 1])
@@ -213,7 +216,7 @@ def integrate(
     if resume is None:
         record.append(t, *_record_entry(y, f, model.coef, grid, params))
     tracker.on_start(t)
-    no_tangent, pacer = np.empty((0, y.size)), _Pacer()
+    no_tangent, pacer, lin = np.empty((0, y.size)), _Pacer(), rodas.workspace(y.size)
     last_poll = time.perf_counter()
 
     def partial(status: str, message: str) -> Trajectory:
@@ -224,7 +227,7 @@ def integrate(
         return rodas.advance(
             model, y, f, t, state.h, float(t_out[state.i_out]), settings.rtol, settings.atol, settings.h_max,
             settings.h_min, settings.max_steps, state.stats, state.ctrl, *record.buffers(), no_tangent, False, limit,
-            *method,
+            *method, *lin,
         )  # fmt: skip
 
     while state.i_out < t_out.size:
@@ -239,7 +242,7 @@ def integrate(
                 last_poll = time.perf_counter()
                 tracker.on_pause(t)
                 reason = tracker.should_stop()
-                if reason is not None:  # back to the last output, from where a resume continues exactly
+                if reason is not None:  # back to the last output, from where a resume continues (exactly: see integrate)
                     state.wall_s += time.perf_counter() - start
                     state.h, state.ctrl, state.stats = at_output[0], at_output[1], at_output[2]
                     record.truncate(at_output[3])
@@ -296,16 +299,17 @@ def tangent_flow(
     if W.ndim != 2 or W.shape[1] != y.size or not W.flags.c_contiguous:
         raise ParameterError(f"tangent vectors must be a C-contiguous array (p, {y.size}); got {W.shape}")
     _warm_up()
-    tableau = rodas.METHODS[settings.method]
+    tableau = rodas.ALL_METHODS[settings.method]
     reuse = rodas.default_reuse(tableau) if reuse is None else reuse
     t, state = float(times[0]), StepperState(h=float(settings.h0))
     model = rod(table, grid, t, params, channels=False)
     f = rhs(y, model.coef, grid.dm, grid.dn, model.ends)
-    no_record = StepRecord(0).buffers()
+    no_record, lin = StepRecord(0).buffers(), rodas.workspace(y.size)
     for k in range(1, times.size):
         status, t, state.h = rodas.advance(
             model, y, f, t, state.h, float(times[k]), settings.rtol, settings.atol, settings.h_max, settings.h_min,
             settings.max_steps, state.stats, state.ctrl, *no_record, W, tangent_error, 0, *_method(tableau, reuse),
+            *lin,
         )  # fmt: skip
         if status != rodas.OK:
             message = _diagnosis(status, t, state.h, y, f, grid, Layout.of(grid, params).first)
