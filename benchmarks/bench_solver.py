@@ -3,13 +3,23 @@
 Baseline (measured in the same run): scipy's BDF (the solver of ``solve_ivp(method="BDF")``) with the numpy
 right-hand side (``dynamics.rhs_numpy``) and a finite-difference Jacobian restricted to the
 block-tridiagonal ``jac_sparsity``. shapeflow: the compiled Rosenbrock steppers with the analytic
-Jacobian, each method of ``shapeflow.numerics.rodas.METHODS``; ``shapeflow`` in the JSON is the default
+Jacobian, each method of ``shapeflow.numerics.rodas.ALL_METHODS``; ``shapeflow`` in the JSON is the default
 method (``SolverSettings().method``), ``methods`` holds all of them.
 
 Prints a table and writes JSON (default benchmarks/results/solver.json). Medians of
 ``--repeats`` runs (default 3). Usage::
 
     python benchmarks/bench_solver.py [--repeats 3] [--cases u-shape limit-cycle chaos] [--out FILE]
+
+``--reuse`` measures instead the Jacobian-reuse policies of the Rosenbrock-W methods
+(``rodas.Reuse``; :data:`REUSE_POLICIES`) on the U-shape (t 0.5), the limit cycle (t 0.5), the
+chaos case (t 0.1) and the hairpin (t 0.3) at rtol 1e-4 and 1e-6 (atol 1e-3 rtol), against RODAS5
+in the same run: steps, rejections, Jacobians, factorisations, reused factorisations, wall time
+(median of interleaved repeats) and the relative error of the final state and of the case's
+observable (speed, period, rotation rate) against RODAS5 at rtol 1e-11. Writes
+benchmarks/results/reuse.json::
+
+    python benchmarks/bench_solver.py --reuse [--repeats 3] [--reuse-cases u-shape hairpin]
 """
 
 from __future__ import annotations
@@ -38,6 +48,16 @@ from shapeflow.numerics.stepping import output_times
 from shapeflow.solve.integrate import integrate
 
 CASES = {"u-shape": (0.5, 200), "limit-cycle": (0.5, 2000), "chaos": (0.1, 200)}
+REUSE_CASES = {**CASES, "hairpin": (0.3, 60)}
+#: The policies measured by --reuse (the W-methods' own, rodas.W_REUSE, is added per method).
+REUSE_POLICIES = {
+    "every step": rodas.EVERY_STEP,
+    "J kept 20, refactor every try": rodas.Reuse(20, 1.0, 1.0),
+    "J, LU kept 20": rodas.Reuse(20, 0.5, 1.4),
+    "J, LU kept 20, refresh at err > 0.3": rodas.Reuse(20, 0.5, 1.4, 0.3),
+    "J, LU kept 100, refresh at err > 0.5": rodas.Reuse(100, 0.5, 1.4, 0.5),
+}
+REUSE_RTOLS = (1e-4, 1e-6)
 N, RTOL, ATOL = 100, 1e-6, 1e-9
 DEFAULT_METHOD = sf.SolverSettings().method
 
@@ -73,6 +93,56 @@ def run_shapeflow(params: sf.Params, grid: sf.Grid, t_out: np.ndarray, method: s
         "jac": s["n_jac_evals"],
         **observables(grid, params, traj.t, traj.Y),
     }
+
+
+def reuse_study(cases: list[str], repeats: int) -> dict:
+    """The --reuse measurement (module text): per case, rtol, method and policy, the counters, the
+    median wall time and the errors against the rtol 1e-11 reference."""
+    grid = sf.Grid(N)
+    runs = [("rodas5", "every step", rodas.EVERY_STEP)]
+    for name, tab in rodas.W_METHODS.items():
+        own = rodas.default_reuse(tab)
+        runs += [(name, f"default: {own.describe()}", own)] + [(name, k, v) for k, v in REUSE_POLICIES.items()]
+    out: dict[str, dict] = {}
+    for case in cases:
+        t_end, n_out = REUSE_CASES[case]
+        params, t_out = sf.Params.preset(case), output_times(t_end, n_out)
+        ref = integrate(params, grid, initial.paper(grid), t_out, sf.SolverSettings(rtol=1e-11, atol=1e-14))
+        ref_obs = _observable(case, grid, params, ref.t, ref.Y)
+        rows: dict[tuple[float, str, str], dict] = {}
+        for _ in range(repeats):  # interleaved
+            for rtol in REUSE_RTOLS:
+                for method, label, policy in runs:
+                    settings = sf.SolverSettings(rtol=rtol, atol=1e-3 * rtol, method=method)
+                    traj = integrate(params, grid, initial.paper(grid), t_out, settings, reuse=policy)
+                    st = traj.stats
+                    row = rows.setdefault((rtol, method, label), {"wall_s_all": []})
+                    row["wall_s_all"].append(st["solver_wall_s"])
+                    obs = _observable(case, grid, params, traj.t, traj.Y)
+                    row |= {k: st[k] for k in ("n_steps", "n_rejected", "n_jac_evals", "n_lu", "n_factor_reused")}
+                    row["state_error"] = float(np.linalg.norm(traj.Y[-1] - ref.Y[-1]) / np.linalg.norm(ref.Y[-1]))
+                    row["observable_error"] = None if obs is None or ref_obs is None else abs(obs / ref_obs - 1)
+        for (rtol, method, label), row in rows.items():
+            row["wall_s"] = statistics.median(row["wall_s_all"])
+            row["wall_vs_rodas5"] = row["wall_s"] / statistics.median(rows[rtol, "rodas5", "every step"]["wall_s_all"])
+            key = f"{case} rtol={rtol:.0e} {method} [{label}]"
+            print(f"{key}: {row['wall_s']:.3f} s ({row['wall_vs_rodas5']:.2f} x rodas5), steps {row['n_steps']}, rejected "
+                  f"{row['n_rejected']}, J {row['n_jac_evals']}, LU {row['n_lu']}, reused {row['n_factor_reused']}, "
+                  f"state error {row['state_error']:.1e}, observable error {_e(row['observable_error'])}", file=sys.stderr)
+            out[key] = row
+    return out
+
+
+def _e(v: float | None) -> str:
+    return "-" if v is None else f"{v:.1e}"
+
+
+def _observable(case: str, grid: sf.Grid, params: sf.Params, t: np.ndarray, Y: np.ndarray) -> float | None:
+    """The case's observable: the limit cycle's period, the hairpin's rotation rate, else the speed."""
+    if case == "limit-cycle":
+        return observables(grid, params, t, Y)["period"]
+    v, Omega = dynamics.node_velocities(Y[-1], params.coefficients(grid.n + 1), grid)
+    return mean_speed(Omega if case == "hairpin" else v, grid.weights)
 
 
 def run_baseline(params: sf.Params, grid: sf.Grid, t_out: np.ndarray) -> dict:
@@ -165,8 +235,28 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
-    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "solver.json")
+    parser.add_argument("--out", type=Path, default=None, help="default: results/solver.json (--reuse: results/reuse.json)")
+    parser.add_argument("--reuse", action="store_true", help="measure the W-methods' Jacobian-reuse policies instead")
+    parser.add_argument("--reuse-cases", nargs="+", default=list(REUSE_CASES), choices=list(REUSE_CASES))
     args = parser.parse_args()
+    if args.reuse:
+        sf.simulate(sf.Params(alpha=50), 0.01, n_out=2, grid=sf.Grid(N))
+        start = time.perf_counter()
+        rows = reuse_study(args.reuse_cases, args.repeats)
+        results = {
+            "machine": {"platform": platform.platform(), "python": platform.python_version(), "cpus": os.cpu_count(),
+                        "load": "shared with other busy sessions (timings indicative; ratios from interleaved runs)"},
+            "settings": {"N": N, "rtols": list(REUSE_RTOLS), "atol_per_rtol": 1e-3, "repeats": args.repeats, "reference": "rodas5, rtol 1e-11",
+                         "cases": {c: {"t_end": REUSE_CASES[c][0], "n_out": REUSE_CASES[c][1]} for c in args.reuse_cases}},
+            "runs": rows,
+            "total_runtime_s": time.perf_counter() - start,
+        }
+        out = args.out or Path(__file__).parent / "results" / "reuse.json"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(results, indent=1))
+        print(f"wrote {out}")
+        return
+    args.out = args.out or Path(__file__).parent / "results" / "solver.json"
 
     grid = sf.Grid(N)
     sf.simulate(sf.Params(alpha=50), 0.01, n_out=2, grid=grid)  # load the compiled kernels
@@ -182,14 +272,14 @@ def main() -> None:
         t_end, n_out = CASES[case]
         params = sf.Params.preset(case)
         t_out = output_times(t_end, n_out)
-        runs: dict[str, list[dict]] = {"baseline": [], **{m: [] for m in rodas.METHODS}}
+        runs: dict[str, list[dict]] = {"baseline": [], **{m: [] for m in rodas.ALL_METHODS}}
         for _ in range(args.repeats):  # interleaved, so that a change in machine load hits all alike
             runs["baseline"].append(run_baseline(params, grid, t_out))
-            for method in rodas.METHODS:
+            for method in rodas.ALL_METHODS:
                 runs[method].append(run_shapeflow(params, grid, t_out, method))
         base = median_of(runs["baseline"])
         methods = {}
-        for method in rodas.METHODS:
+        for method in rodas.ALL_METHODS:
             ours = median_of(runs[method])
             methods[method] = {**ours, **compare(ours, base, ref)}
             print(f"{case} {method}: {ours['wall_s']:.3g} s vs baseline {base['wall_s']:.3g} s", file=sys.stderr)

@@ -7,7 +7,8 @@ t_end, ``model.grid.mean_speed``), the rotating hairpin (``rotation_rate``: the 
 the saved frames).
 Solvers, all with the exact analytic block-tridiagonal Jacobian (``dynamics.jacobian_blocks``) and
 the compiled right-hand side (``dynamics.rhs_into``): shapeflow's Rosenbrock methods
-(``rodas5``, ``rodas4``); scipy's ``BDF`` and ``Radau`` (Jacobian as a sparse CSC matrix); CVODE
+(``rodas5``, ``rodas4``, and the Rosenbrock-W methods ``ros34pw2``, ``ros34pw3`` with their
+Jacobian reuse, ``rodas.W_REUSE``); scipy's ``BDF`` and ``Radau`` (Jacobian as a sparse CSC matrix); CVODE
 (scikit-sundae, BDF with the banded direct solver, lband = uband = 11; the right-hand side is a
 Python callable that calls the numba kernel on CVODE's arrays). Every run uses atol = 1e-3 rtol
 and the same output frames; each point is the median wall time of ``--repeats`` runs, the solvers
@@ -66,7 +67,7 @@ N = 100
 BAND = 11  # lower and upper bandwidth of the block-tridiagonal Jacobian (6x6 blocks, node order)
 ATOL_PER_RTOL = 1e-3
 LEVELS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
-SHAPEFLOW = ("rodas5", "rodas4")
+SHAPEFLOW = ("rodas5", "rodas4", "ros34pw2", "ros34pw3")
 
 
 @dataclass(frozen=True)
@@ -149,8 +150,8 @@ def run_shapeflow(method: str) -> Callable:
         settings = sf.SolverSettings(rtol=rtol, atol=ATOL_PER_RTOL * rtol, method=method)
         traj = integrate(params, grid, initial.paper(grid), t_out, settings)
         s = traj.stats
-        keys = ("n_steps", "n_rejected", "n_rhs_evals", "n_jac_evals", "n_lu", "n_solves")
-        return traj.Y, dict(zip(("steps", "rejected", "rhs", "jac", "lu", "solves"), (s[k] for k in keys)))
+        keys = ("n_steps", "n_rejected", "n_rhs_evals", "n_jac_evals", "n_lu", "n_solves", "n_factor_reused")
+        return traj.Y, dict(zip(("steps", "rejected", "rhs", "jac", "lu", "solves", "lu_reused"), (s[k] for k in keys)))
 
     return run
 
@@ -228,8 +229,7 @@ def cvode_steps(params: sf.Params, grid: sf.Grid, t_end: float, rtol: float) -> 
 
 
 SOLVERS: dict[str, Callable] = {
-    "rodas5": run_shapeflow("rodas5"),
-    "rodas4": run_shapeflow("rodas4"),
+    **{name: run_shapeflow(name) for name in SHAPEFLOW},
     "cvode-bdf-band": run_cvode,
     "scipy-bdf": run_scipy(BDF),
     "scipy-radau": run_scipy(Radau),
@@ -450,6 +450,8 @@ def cost_split(point: dict, k: dict[str, float]) -> dict[str, float]:
         "steps": point["steps"],
         "rejected": point["rejected"],
         "output_frames_per_step": point["n_out"] / point["steps"],  # near 1: the output schedule sets the steps
+        "jacobians_per_step": point["jac"] / point["steps"],  # below 1: a W-method keeping its Jacobian
+        "factorisations_per_step": point["lu"] / point["steps"],
         "us_per_step": point["us_per_step"],
         "kernel_us_per_step": 1e6 * kernels / point["steps"],
         "per_step_vs_dgbtrf_plus_rhs": 1e-6 * point["us_per_step"] / k["dgbtrf_plus_rhs_s"],
@@ -463,7 +465,7 @@ def cost_split(point: dict, k: dict[str, float]) -> dict[str, float]:
 # ----------------------------------------------------------------------------
 
 
-STYLE = {"rodas5": ("C0", "o"), "rodas4": ("C1", "s"), "cvode-bdf-band": ("C2", "^"), "scipy-bdf": ("C3", "v"), "scipy-radau": ("C4", "D")}
+STYLE = {"rodas5": ("C0", "o"), "rodas4": ("C1", "s"), "ros34pw2": ("C5", "P"), "ros34pw3": ("C6", "X"), "cvode-bdf-band": ("C2", "^"), "scipy-bdf": ("C3", "v"), "scipy-radau": ("C4", "D")}
 
 
 def plot(results: dict, path: Path) -> None:
@@ -505,7 +507,7 @@ def plot(results: dict, path: Path) -> None:
     for ax in axes.ravel():
         for h, lab in zip(*ax.get_legend_handles_labels()):
             handles.setdefault(lab, h)
-    fig.legend(handles.values(), handles.keys(), loc="lower center", ncol=5, fontsize=8, frameon=False)
+    fig.legend(handles.values(), handles.keys(), loc="lower center", ncol=7, fontsize=8, frameon=False)
     fig.suptitle(f"Work-precision, {results['command']} (medians of interleaved repeats; shared 2-core machine: timings indicative)", fontsize=9)
     fig.tight_layout(rect=(0, 0.09, 1, 1))
     fig.savefig(path, dpi=100)
