@@ -150,24 +150,30 @@ def test_initial_condition_as_callables_equals_arrays_and_the_paper_default():
     np.testing.assert_array_equal(from_callables["Pi"].values, default["Pi"].values)
 
 
-@pytest.mark.parametrize("method, order", [(name, tableau.order) for name, tableau in rodas.METHODS.items()])
-def test_time_stepper_converges_at_its_design_order(method, order):
-    """Fixed steps (the error test switched off by loose tolerances) on a rod with O(1) stiffnesses
-    and drags, all activities on: the error at t = 0.5 against a tight adaptive reference falls
-    like h^order (RODAS4 still approaches 4 from above at these steps)."""
+def fixed_step_orders(method: str, steps: tuple[int, ...] = (256, 512, 1024), reuse: rodas.Reuse | None = None) -> np.ndarray:
+    """Observed orders from the errors at t = 0.5 after each number of fixed steps (the error test
+    switched off by loose tolerances) on a rod with O(1) stiffnesses and drags, all activities
+    on, against a tight adaptive RODAS5 reference; reuse: the Jacobian policy (default: the method's)."""
     params = sf.Params(kT_par=1, kT_perp=1, kR_par=1, kR_perp=1, gT=1, gR=1, alpha=3, beta=1, delta=2, eps=0.5)
     grid = sf.Grid(8)
     y0 = 0.2 * np.random.default_rng(0).standard_normal(grid.n_unknowns)
     t_out = np.array([0.0, 0.5])
     reference = integrate(params, grid, y0, t_out, sf.SolverSettings(rtol=1e-13, atol=1e-15)).Y[-1]
     errors = []
-    for steps in (256, 512, 1024):
-        h = 0.5 / steps
+    for n in steps:
+        h = 0.5 / n
         loose = sf.SolverSettings(rtol=0.1, atol=1.0, h0=0.999 * h, h_max=h, h_min=1e-16, method=method)
-        traj = integrate(params, grid, y0, t_out, loose)
-        assert (traj.stats["n_steps"], traj.stats["n_rejected"]) == (steps, 0)
+        traj = integrate(params, grid, y0, t_out, loose, reuse=reuse)
+        assert (traj.stats["n_steps"], traj.stats["n_rejected"]) == (n, 0)
         errors.append(np.abs(traj.Y[-1] - reference).max())
-    observed = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    return np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+
+
+@pytest.mark.parametrize("method, order", [(name, tableau.order) for name, tableau in rodas.METHODS.items()])
+def test_time_stepper_converges_at_its_design_order(method, order):
+    """Fixed steps (:func:`fixed_step_orders`): the error falls like h^order (RODAS4 still
+    approaches 4 from above at these steps)."""
+    observed = fixed_step_orders(method)
     assert np.all((observed > order - 0.3) & (observed < order + 0.6)), observed
 
 

@@ -15,6 +15,7 @@ from shapeflow.numerics import rodas
 from shapeflow.solve.integrate import integrate, tangent_flow
 
 from .test_attractors import SOFT
+from .test_solver import fixed_step_orders
 
 
 def classical(tab: rodas.Tableau) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -96,23 +97,9 @@ def test_an_old_factorisation_inside_the_band_keeps_the_method_and_its_estimate_
     assert stability(tab, LEFT, 1 / 2.5).max() > 2
 
 
-def _fixed_step_errors(method: str, reuse: rodas.Reuse) -> np.ndarray:
-    """Observed orders from the errors at t = 0.5 for 1024, 2048, 4096 fixed steps (the error test off by loose tolerances) on a
-    rod with O(1) stiffnesses and drags, all activities on, against a tight adaptive RODAS5 run
-    (ROS34PW3 approaches its orders from below: 3.5 and 2.4 at 256 steps)."""
-    params = sf.Params(kT_par=1, kT_perp=1, kR_par=1, kR_perp=1, gT=1, gR=1, alpha=3, beta=1, delta=2, eps=0.5)
-    grid = sf.Grid(8)
-    y0 = 0.2 * np.random.default_rng(0).standard_normal(grid.n_unknowns)
-    t_out = np.array([0.0, 0.5])
-    reference = integrate(params, grid, y0, t_out, sf.SolverSettings(rtol=1e-13, atol=1e-15)).Y[-1]
-    errors = []
-    for steps in (1024, 2048, 4096):
-        h = 0.5 / steps
-        loose = sf.SolverSettings(rtol=0.1, atol=1.0, h0=0.999 * h, h_max=h, h_min=1e-16, method=method)
-        traj = integrate(params, grid, y0, t_out, loose, reuse=reuse)
-        assert (traj.stats["n_steps"], traj.stats["n_rejected"]) == (steps, 0)
-        errors.append(np.abs(traj.Y[-1] - reference).max())
-    return np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+#: Fixed-step counts for the orders below (ROS34PW3 approaches its orders from below: 3.5 and 2.4
+#: at 256 steps).
+STEPS = (1024, 2048, 4096)
 
 
 #: The Jacobian and factorisation of the first step kept for the whole run: A = J(y0), O(1) away
@@ -123,9 +110,9 @@ FIRST_ONLY = rodas.Reuse(10**9, 0.5, 1.4)
 @pytest.mark.parametrize("name", list(rodas.W_METHODS))
 def test_w_methods_converge_at_their_order_with_the_exact_and_at_their_w_order_with_a_stale_jacobian(name):
     tab = rodas.ALL_METHODS[name]
-    exact = _fixed_step_errors(name, rodas.EVERY_STEP)
+    exact = fixed_step_orders(name, STEPS, rodas.EVERY_STEP)
     assert np.all((exact > tab.order - 0.3) & (exact < tab.order + 0.6)), exact
-    stale = _fixed_step_errors(name, FIRST_ONLY)
+    stale = fixed_step_orders(name, STEPS, FIRST_ONLY)
     assert np.all((stale > tab.w_order - 0.3) & (stale < tab.w_order + 0.6)), stale
 
 
@@ -133,7 +120,7 @@ def test_w_methods_converge_at_their_order_with_the_exact_and_at_their_w_order_w
 def test_rodas_methods_lose_their_order_with_a_stale_jacobian(name):
     """The same fixed steps with the first step's Jacobian: a RODAS method is a W-method of order 1
     only (its W-conditions of order 2 fail), and converges at order 1."""
-    stale = _fixed_step_errors(name, FIRST_ONLY)
+    stale = fixed_step_orders(name, STEPS, FIRST_ONLY)
     assert np.all(stale < 1.5), stale
 
 
