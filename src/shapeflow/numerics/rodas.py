@@ -7,7 +7,8 @@ half the steps of RODAS4 (order 4(3), six stages) for a third more work per step
 ``benchmarks/bench_solver.py``). The model (:mod:`shapeflow.model.interface`; the rod:
 :mod:`shapeflow.model.rod`) supplies the right-hand side and its block-tridiagonal Jacobian,
 so each step costs one Jacobian, one block LU and, per stage, one right-hand side and one block
-solve. The last stage is the embedded error estimate; step sizes follow the standard
+solve. The error estimate is a combination of the stages (for RODAS the last stage, whose point
+is the embedded solution; :class:`Tableau`); step sizes follow the standard
 controller with Gustafsson's predictive correction. Every output time is a step end (no
 interpolation: the stiff strain fields would amplify interpolation errors into the velocities).
 The step is three functions: the linearisation (``_linearise``), the stage loop
@@ -17,7 +18,8 @@ The same step optionally writes the model's record after every accepted step, ad
 tangent vectors of the variational equation w' = J(y) w with the trajectory (the augmented
 Jacobian [[J, 0], [J'(y)[w], J]] reuses the one factorisation; see :func:`advance`), and
 returns to the caller after a given number of steps so that it can poll for signals; none of
-these changes the trajectory.
+these changes the trajectory (a W-method's kept Jacobian travels between the calls in the
+caller's workspace, :func:`workspace`).
 
 A Rosenbrock-W method keeps its order for any matrix A in place of J (Steihaug & Wolfbrandt
 1979; Hairer & Wanner IV.7, "W-methods"), so it may keep a Jacobian and its factorisation over
