@@ -253,9 +253,10 @@ class Reuse(NamedTuple):
 EVERY_STEP = Reuse(1, 1.0, 1.0)
 
 #: The W-methods' policies: the band of h / h_lu is where the W-method with A = (h_lu / h) J and
-#: its embedded method stay A-stable (tests/test_wmethod.py); the age is chosen by measurement
-#: (``benchmarks/bench_solver.py --reuse``).
-W_REUSE = {"ROS34PW2": Reuse(20, 0.5, 1.4, 0.5), "ROS34PW3": Reuse(20, 0.7, 1.4, 0.5)}
+#: its embedded method stay A-stable (tests/test_wmethod.py); the age and no refresh on the error
+#: norm are chosen by measurement (``benchmarks/bench_solver.py --reuse``: the least time and
+#: kernel work, geometric mean over the U-shape, limit cycle, chaos and hairpin at rtol 1e-4, 1e-6).
+W_REUSE = {"ROS34PW2": Reuse(20, 0.5, 1.4), "ROS34PW3": Reuse(20, 0.7, 1.4)}
 
 
 def default_reuse(tableau: Tableau) -> Reuse:
