@@ -146,6 +146,8 @@ def test_summary_of_an_active_thermal_run_reports_its_distributions(u_shape_20, 
     assert a["speed_quantiles"][0] < a["speed_mean"] < a["speed_quantiles"][2]
     assert deterministic["kappa_bar"] < a["kappa_bar_mean"] < 1.2 * deterministic["kappa_bar"] and a["kappa_bar_std"] > 0
     assert a["rotation_rate_mean"] > 0 and a["rotational_diffusion_trace"] > 0
+    text = _shapeflow("summary", str(path)).stdout  # the plain summary shows them too
+    assert f"thermal.speed_mean  {a['speed_mean']:.6g}" in text
 
 
 def _hairpin_rates(n: int, temperatures: tuple[float, ...], t_end: float = 0.1) -> tuple[float, list[dict]]:

@@ -456,6 +456,8 @@ def summary(
     for key in ("lyapunov", "lyapunov_spectrum", "floquet", "equipartition"):
         if isinstance(result.get(key), dict):
             typer.echo(f"{key:>22}  {_describe(key, result[key])}")
+    for key, value in (result.get("thermal") or {}).items():  # an active thermal run's statistics
+        typer.echo(f"{'thermal.' + key:>22}  {value:.6g}" if isinstance(value, float) else f"{'thermal.' + key:>22}  {value}")
 
 
 def _progress_lines_on_stderr() -> None:
