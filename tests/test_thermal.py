@@ -299,3 +299,33 @@ def test_stiff_rod_diffuses_as_a_rigid_body():
         value, error = found[name]
         assert value == pytest.approx(expected, rel=0.05), (name, value, error)
         assert 3 * error < 0.05 * expected, (name, error)
+
+
+def test_cli_thermal_scheme_picks_the_stepper_and_refuses_bad_values(tmp_path):
+    """`run --thermal-scheme midpoint-redraw` runs that scheme (the same bits as the Python
+    thermal_dataset with it, and different ones from the default); a bad name, or the option
+    without a temperature, exits 2 naming the option and writes no file."""
+    import shapeflow as sf
+    from shapeflow.numerics.stepping import SolverSettings, output_times
+    from shapeflow.solve.brownian import DEFAULT_SCHEME, thermal_dataset
+    from shapeflow.solve.simulate import initial_state
+
+    args = ["run", "--temperature", "0.5", "--n", "12", "--t-end", "0.02", "--n-out", "20", "--seed", "3", "--quiet"]
+    files = {}
+    for scheme in ("midpoint-redraw", None):
+        files[scheme] = tmp_path / f"{scheme}.nc"
+        extra = [] if scheme is None else ["--thermal-scheme", scheme]
+        done = subprocess.run([sys.executable, "-m", "shapeflow", *args, *extra, "--out", str(files[scheme])], capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr
+    redrawn, default = sf.load(files["midpoint-redraw"]), sf.load(files[None])
+    assert redrawn.attrs["thermal_scheme"] == "midpoint-redraw" and default.attrs["thermal_scheme"] == DEFAULT_SCHEME
+    grid = Grid(12)
+    y0 = initial_state(grid, "paper", 3, params=Params(temperature=0.5))
+    api = thermal_dataset(Params(temperature=0.5), grid, output_times(0.02, 20), y0, 3, SolverSettings(), scheme="midpoint-redraw")
+    np.testing.assert_array_equal(redrawn["state"].values, api["state"].values)
+    assert not np.array_equal(redrawn["state"].values, default["state"].values)
+    for bad, word in ((["--thermal-scheme", "heun"], "heun"), (["--thermal-scheme", "midpoint-redraw", "--temperature", "0"], "--temperature")):
+        out = tmp_path / "bad.nc"
+        refused = subprocess.run([sys.executable, "-m", "shapeflow", *args, *bad, "--out", str(out)], capture_output=True, text=True)
+        assert refused.returncode == 2 and "--thermal-scheme" in refused.stderr and word in refused.stderr, refused.stderr
+        assert "Traceback" not in refused.stderr and not out.exists()

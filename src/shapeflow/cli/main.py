@@ -157,7 +157,7 @@ def _split_activities(activities: dict[str, str | None], profile: list[str]) -> 
 #: Options of ``run`` that the run file fixes: refused with --resume (by name).
 FIXED_BY_THE_FILE = (
     "preset", "alpha", "beta", "delta", "eps", "profile", "n", "spacing", "rtol", "atol", "method",
-    "n_out", "dt_out", "ic", "seed", "max_steps", "temperature", "left", "right", "tip_force", "tip_torque",
+    "n_out", "dt_out", "ic", "seed", "max_steps", "temperature", "thermal_scheme", "left", "right", "tip_force", "tip_torque",
     "tip_load", "tangential_force", "drag_ratio", "rot_drag_ratio", "flow", "gravity",
 )  # fmt: skip
 
@@ -307,6 +307,10 @@ def run(
     temperature: Annotated[
         float, typer.Option(help="kB T [kR_perp/L] (>= 0; persistence length kR_perp/kB T); 0: the deterministic model. Experimental: equipartition per field holds to ~1%, but at strong noise (persistence length <~ 5 L) the tangent correlation decays 14-34% too fast (docs: Thermal fluctuations).")
     ] = 0.0,
+    thermal_scheme: Annotated[
+        Optional[str],
+        typer.Option(help="Stepper of the thermal model [default: shifted-euler: active rods; biased at persistence lengths <~ 5 L]; midpoint-redraw: the passive rod's Boltzmann distribution at strong noise (it erases the fast modes of an active shape: not for active rods). Needs --temperature > 0."),
+    ] = None,
     max_steps: Annotated[int, typer.Option(help="Step budget of the whole run.")] = 5_000_000,
     out: Annotated[Optional[Path], typer.Option(help="Output NetCDF file [default: run.nc, or the resumed file].")] = None,
     overwrite: Annotated[bool, typer.Option(help=OVERWRITE_HELP)] = False,
@@ -358,6 +362,13 @@ def run(
             raise ParameterError(f"--seed {seed}: must be an integer >= 0")
         if not (math.isfinite(temperature) and temperature >= 0.0):
             raise ParameterError(f"--temperature {temperature}: must be finite and >= 0 (kB T in units of kR_perp/L)")
+        if thermal_scheme is not None:
+            from shapeflow.numerics.stochastic import SCHEMES
+
+            if thermal_scheme not in SCHEMES:
+                raise ParameterError(f"--thermal-scheme {thermal_scheme}: allowed: {', '.join(SCHEMES)}")
+            if temperature == 0.0:
+                raise ParameterError("--thermal-scheme needs --temperature > 0 (the deterministic model has no thermal stepper)")
         activities = {"alpha": alpha, "beta": beta, "delta": delta, "eps": eps, "p": tangential_force}
         numbers, profiles = _split_activities(activities, profile or [])
         ends = {"left": left, "right": right, "tip_force": tip_force, "tip_torque": tip_torque, "tip_load": tip_load}
@@ -386,7 +397,7 @@ def run(
 
             return simulate(
                 params, t_end, n_out=n_out, dt_out=dt_out, grid=grid, settings=settings, y0=ic, seed=seed,
-                profiles=table, **hooks,
+                profiles=table, thermal_scheme=thermal_scheme, **hooks,
             )  # fmt: skip
 
     _load_writer()

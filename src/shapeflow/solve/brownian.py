@@ -226,13 +226,16 @@ def thermal_dataset(
     checkpoint_every: float | None = None,
     resume_from: xr.Dataset | None = None,
     dt_max: float = DEFAULT_DT,
+    scheme: str | None = None,
 ) -> xr.Dataset:
     """A thermal run (``params.temperature`` > 0) as a run-file Dataset on the output times
     t_out (equally spaced from 0): steps dt <= min(dt_max, settings.h_max) that divide the
     output interval (dt_max [T], default :data:`DEFAULT_DT`); the same variables as a deterministic run (velocities: the deterministic
     part at the stored states), plus ``energy`` (t, field) and the thermal attributes
     ``thermal_seed``, ``thermal_dt``, ``thermal_scheme``, ``thermal_newton``, ``thermal_halved``
-    and ``thermal_rng_state`` (the generator after the last frame, JSON).
+    and ``thermal_rng_state`` (the generator after the last frame, JSON). scheme: the stepper
+    (:data:`shapeflow.numerics.stochastic.SCHEMES`), default :data:`DEFAULT_SCHEME`; a resumed
+    run keeps the scheme of its file.
 
     ``tracker`` is told of every output; every ``checkpoint_every`` [T] the run so far goes to
     ``checkpoint(partial Dataset)``;
@@ -277,7 +280,7 @@ def thermal_dataset(
 
     trackers = tracker_of(checkpoint=save, checkpoint_every=checkpoint_every, tracker=tracker)
     try:
-        scheme = DEFAULT_SCHEME if before is None else before.scheme  # a resumed run keeps its scheme
+        scheme = (scheme or DEFAULT_SCHEME) if before is None else before.scheme  # a resumed run keeps its scheme
         run = brownian(params, float(t_out[-1]), dt, params.temperature, seed, grid, n_out, y0, scheme, resume, tracker=trackers)
     except BrownianStopped as stop:
         failure = SolverFailure(str(stop), Trajectory(stop.run.t, stop.run.states, t_out, StepperState(), {}, INTERRUPTED, str(stop)))

@@ -87,6 +87,7 @@ def simulate(
     should_stop: Callable[[], str | None] | None = None,
     profiles: Profiles | Mapping[str, Spec] | None = None,
     tracker: Tracker | None = None,
+    thermal_scheme: str | None = None,
 ) -> xr.Dataset:
     """Integrate the shape-space system from t = 0 to ``t_end`` [T] and return the trajectory.
 
@@ -110,7 +111,8 @@ def simulate(
 
     With ``params.temperature`` > 0 the thermal model runs instead, its noise seeded by ``seed``
     (:func:`shapeflow.solve.brownian.thermal_dataset`; uniform coefficients; checkpoints, stops and resume as for
-    a deterministic run).
+    a deterministic run); ``thermal_scheme`` picks its stepper (default ``shifted-euler``;
+    ``midpoint-redraw`` samples the passive rod's Boltzmann distribution at strong noise).
 
     Returns an xarray Dataset (layout in :mod:`shapeflow.io.runfile`) with dims
     ``t`` (n_out + 1 frames), ``u`` (N + 1 nodes), ``component`` (3), ``unknown`` (6 (N - 1),
@@ -128,7 +130,9 @@ def simulate(
         if profiles.specs:
             raise ParameterError("profiles with temperature > 0: the thermal model takes uniform coefficients only")
         return thermal_dataset(params, grid, t_out, y, seed, settings, tracker_of(progress, None, None, should_stop, settings.chunk, tracker),
-                               checkpoint, checkpoint_every)  # fmt: skip
+                               checkpoint, checkpoint_every, scheme=thermal_scheme)  # fmt: skip
+    if thermal_scheme is not None:
+        raise ParameterError(f"thermal_scheme={thermal_scheme!r} needs temperature > 0 (the deterministic model has no thermal stepper)")
     return _run(params, grid, settings, profiles, t_out, y, None, progress, checkpoint, checkpoint_every, should_stop, tracker)
 
 
