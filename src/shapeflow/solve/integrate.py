@@ -181,7 +181,7 @@ def integrate(
     resume is exact). Raises
     :class:`SolverFailure` (carrying the partial trajectory) when the stepper fails, the state
     leaves the model's validity, or the run is stopped. With ``params.hydro == 'sbt'`` the run is
-    scipy's BDF with a dense Jacobian instead (:func:`_integrate_sbt`).
+    scipy's BDF with a dense Jacobian instead (``_integrate_sbt``; docs/theory.md, "Slender-body theory in the integrator").
     """
     t_out = np.asarray(t_out, dtype=float)
     if t_out.ndim != 1 or t_out.size < 2 or np.any(np.diff(t_out) <= 0):
