@@ -182,7 +182,8 @@ LOAD_HELP = {
     "flow": "Background flow u(x) = G x in the lab [1/T] (docs: theory, Flows and gravity): shear:RATE "
     "(u = RATE y e_x, vorticity -RATE e_z), extension:RATE (planar: u = RATE (x, -y, 0), stretching along x, "
     "compressing along y for RATE > 0) or nine numbers \"G11 G12 ... G33\" row by row (trace 0). The rod's first "
-    "cell starts at the origin along x [default: none].",
+    "cell starts at the origin along x. The rod's rigid motion in a flow is accurate to ~1e-4 only at --rtol 1e-8 or "
+    "tighter (the stepper's Jacobian leaves out the flow's pose terms) [default: none].",
     "gravity": "Uniform body force density \"gx gy gz\" in the lab [kR_perp/L^3] (force per length) [default: none].",
 }
 
