@@ -461,15 +461,18 @@ def summary(
         typer.echo(json.dumps(result))
         return
     for key, value in result.items():
-        if isinstance(value, dict):
-            continue
-        unit = f" {UNITS[key]}" if key in UNITS and value is not None else ""
-        typer.echo(f"{key:>22}  {value:.6g}{unit}" if isinstance(value, float) else f"{key:>22}  {value}{unit}")
+        if not isinstance(value, dict):
+            _echo_value(key, value, f" {UNITS[key]}" if key in UNITS and value is not None else "")
     for key in ("lyapunov", "lyapunov_spectrum", "floquet", "equipartition"):
         if isinstance(result.get(key), dict):
             typer.echo(f"{key:>22}  {_describe(key, result[key])}")
     for key, value in (result.get("thermal") or {}).items():  # an active thermal run's statistics
-        typer.echo(f"{'thermal.' + key:>22}  {value:.6g}" if isinstance(value, float) else f"{'thermal.' + key:>22}  {value}")
+        _echo_value(f"thermal.{key}", value)
+
+
+def _echo_value(key: str, value: object, unit: str = "") -> None:
+    """One line of the plain-text summary: the key right-aligned, a float to 6 digits."""
+    typer.echo(f"{key:>22}  {value:.6g}{unit}" if isinstance(value, float) else f"{key:>22}  {value}{unit}")
 
 
 def _progress_lines_on_stderr() -> None:
