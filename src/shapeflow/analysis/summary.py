@@ -72,6 +72,7 @@ def summary(
         "n_steps": int(stats["n_steps"]),
         "n_rhs_evals": int(stats["n_rhs_evals"]),
         "n_jac_evals": int(stats["n_jac_evals"]),
+        "method": stats.get("method"),
         "params": config["params"],
         "grid": config["grid"],
     }

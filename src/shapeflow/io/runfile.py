@@ -18,7 +18,8 @@ Layout of a run file:
   ``step`` counts the solver's accepted time steps (thousands per output frame in stiff runs),
   independent of the output times ``t``
 - attrs: ``param_*`` (every :class:`~shapeflow.model.params.Params` field), ``grid_*``,
-  ``solver_*`` (settings), ``stat_*`` (solver statistics), ``status``
+  ``solver_*`` (settings; an SBT run's ``solver_method`` is the method that ran, BDF, its
+  ``config_json`` keeping the settings), ``stat_*`` (solver statistics), ``status``
   (complete / failed / interrupted), ``complete`` (1/0), ``message``, provenance
   (``shapeflow_version``, ``git_commit``, ``host``, ``command_line``, ``created_utc``),
   ``schema_version``, ``sha256`` (checksum of the numbers and of every other attribute, checked
@@ -154,6 +155,8 @@ def to_dataset(
     attrs: dict[str, object] = {f"param_{k}": v for k, v in params.as_dict().items()}
     attrs.update({f"grid_{k}": v for k, v in grid.as_dict().items()})
     attrs.update({f"solver_{k}": v for k, v in settings.as_dict().items()})
+    if params.hydro == "sbt":  # the method that ran: BDF, not the Rosenbrock setting (kept in config_json for a resume)
+        attrs["solver_method"] = traj.stats["method"]
     attrs.update({f"stat_{k}": v for k, v in traj.stats.items()})
     attrs.update(config["provenance"])
     attrs.update(

@@ -177,7 +177,6 @@ class Params:
                 ),
             ),
             f"drag_ratio={self.drag_ratio}": (self.drag_ratio != 1.0, "SBT sets the translational drag and its anisotropy"),
-            "flow/gravity": (self.has_fields, "the slender-body model does not carry the base frame (local drag only)"),
         }
         for what, (bad, why) in refused.items():
             if bad:

@@ -51,6 +51,7 @@ from shapeflow.model.dynamics import (
     midpoint_velocities,
     rhs_from_velocities,
 )
+from shapeflow.model.fields import field_terms, first_cell, has_fields, next_cell
 from shapeflow.model.grid import Grid
 from shapeflow.model.hydro import Radius, local_correction, rpy_width
 from shapeflow.model.params import ROW, ParameterError, Params
@@ -203,23 +204,43 @@ def mobility_apply(X, T, G, corr, wq, delta, U):
 
 
 @njit(cache=True, error_model="numpy")
-def sbt_midpoint_velocities(y, cf, dm, ends, corr, wq, par, V):
-    """(v, Omega) on the N midpoints into V (N, 6): v through the SBT mobility, Omega local."""
+def cell_flow(y, coef, dm, ends, W):
+    """W (N, 3): the background flow R_k^T G x_k at the N midpoints (frame components), their lab
+    poses (R_k, x_k) marched from the base frame by :func:`shapeflow.model.fields.first_cell` and
+    :func:`shapeflow.model.fields.next_cell` as in :func:`shapeflow.model.dynamics.midpoint_velocities`."""
     n = dm.shape[0]
-    midpoint_velocities(y, cf, dm, ends, V)  # V[:, :3]: the force densities b (the gT rows of cf are 1)
+    R, X = first_cell(y, _node(y, 0, n, coef, ends), _node(y, 1, n, coef, ends), dm[0], ends)
+    for k in range(n):
+        U, _, _ = field_terms(R, X, ends)
+        W[k, 0], W[k, 1], W[k, 2] = U[0], U[1], U[2]
+        if k < n - 1:
+            R, X = next_cell(R, X, _node(y, k + 1, n, coef, ends), 0.5 * dm[k], 0.5 * dm[k + 1])
+
+
+@njit(cache=True, error_model="numpy")
+def sbt_midpoint_velocities(y, cf, dm, ends, corr, wq, par, V):
+    """(v, Omega) on the N midpoints into V (N, 6): v through the SBT mobility, Omega local. With
+    lab-frame fields (:mod:`shapeflow.model.fields`) the force density on the fluid carries gravity,
+    v = U + Q^T M (Q (b + R^T g)) relative to the flow U at the cell, and Omega the fluid's rotation."""
+    n = dm.shape[0]
+    midpoint_velocities(y, cf, dm, ends, V)  # V[:, :3]: b (+ R^T g + U with fields; the gT rows of cf are 1)
     Q = np.empty((n, 3, 3), dtype=V.dtype)
     X = np.empty((n, 3), dtype=V.dtype)
     T = np.empty((n, 3), dtype=V.dtype)
     G = np.empty((n, 3), dtype=V.dtype)
     U = np.empty((n, 3), dtype=V.dtype)
+    W = np.zeros((n, 3), dtype=V.dtype)  # the flow at the cells
+    if has_fields(ends):
+        cell_flow(y, cf, dm, ends, W)
     midpoint_frames(y, cf, dm, ends, Q, X, T)
     for k in range(n):
+        b0, b1, b2 = V[k, 0] - W[k, 0], V[k, 1] - W[k, 1], V[k, 2] - W[k, 2]
         for r in range(3):
-            G[k, r] = Q[k, r, 0] * V[k, 0] + Q[k, r, 1] * V[k, 1] + Q[k, r, 2] * V[k, 2]
+            G[k, r] = Q[k, r, 0] * b0 + Q[k, r, 1] * b1 + Q[k, r, 2] * b2
     mobility_apply(X, T, G, corr, wq, par[0], U)
     for k in range(n):
         for c in range(3):
-            V[k, c] = par[1] * (Q[k, 0, c] * U[k, 0] + Q[k, 1, c] * U[k, 1] + Q[k, 2, c] * U[k, 2])
+            V[k, c] = par[1] * (Q[k, 0, c] * U[k, 0] + Q[k, 1, c] * U[k, 1] + Q[k, 2, c] * U[k, 2]) + W[k, c]
 
 
 @njit(cache=True, error_model="numpy", inline="always")

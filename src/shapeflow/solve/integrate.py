@@ -369,10 +369,11 @@ def _integrate_sbt(
 ) -> Trajectory:
     """:func:`integrate` for ``params.hydro == 'sbt'``: scipy's BDF on the model of
     :mod:`shapeflow.model.sbt` with its dense difference Jacobian (:func:`shapeflow.model.sbt.timed_jacobian`), frames from BDF's dense output, the
-    step record after every accepted step. A resumed run restarts BDF at its last frame."""
-    from scipy.integrate import BDF
-
+    step record after every accepted step. A resumed run restarts BDF at its last frame, and so does a
+    run with a base frame (flow or gravity) at an output where its rotation vector is wrapped to
+    |theta| <= pi (:func:`shapeflow.model.fields.wrap_rotation`)."""
     model = sbt.slender(table, grid, float(t_out[0]), params)
+    layout = Layout.of(grid, params)
     n = 6 * model.n_blocks
     Y = np.full((t_out.size, n), np.nan)
     if resume is None:
@@ -385,53 +386,91 @@ def _integrate_sbt(
         Y[: state.i_out] = done
         y = Y[state.i_out - 1].copy()
     t = float(t_out[state.i_out - 1])
-    fun, jac = sbt.timed_rate(model), sbt.timed_jacobian(model)
+    fun = sbt.timed_rate(model)
     sbt.warm_up()  # compiles (or loads) the kernels before the clock starts
     if resume is None:
         record.append(t, *sbt.record_entry(model, y, fun(t, y)))
     tracker.on_start(t)
     start = time.perf_counter()
-    solver = BDF(fun, t, y, float(t_out[-1]), jac=jac, rtol=settings.rtol, atol=settings.atol,
-                 max_step=settings.h_max, first_step=min(settings.h0, float(t_out[-1]) - t))  # fmt: skip
+    solver = _SbtSolver(model, t, y, float(t_out[-1]), settings, state)
 
     def partial(status: str, message: str) -> Trajectory:
         i = state.i_out
-        return Trajectory(t_out[:i].copy(), Y[:i].copy(), t_out, state, _sbt_stats(state, solver), status, message, record)
+        return Trajectory(t_out[:i].copy(), Y[:i].copy(), t_out, state, solver.stats(), status, message, record)
 
     while state.i_out < t_out.size:
-        message = solver.step()
+        message = solver.bdf.step()
         state.stats[rodas.S_STEPS] += 1
-        if solver.status == "failed" or state.stats[rodas.S_STEPS] >= settings.max_steps:
+        bdf = solver.bdf
+        if bdf.status == "failed" or state.stats[rodas.S_STEPS] >= settings.max_steps:
             state.wall_s += time.perf_counter() - start
-            why = f"BDF failed: {message}" if solver.status == "failed" else f"the step budget (max_steps={settings.max_steps}) was exhausted"
-            raise SolverFailure(*_failure(partial, FAILED, f"solver failed at t={solver.t:.6g}: {why}"))
-        record.append(solver.t, *sbt.record_entry(model, solver.y, fun(solver.t, solver.y)))
-        if not np.all(np.isfinite(solver.y)):
-            raise SolverFailure(*_failure(partial, FAILED, f"solver failed at t={solver.t:.6g}: the solution became non-finite"))
-        dense = solver.dense_output()
-        while state.i_out < t_out.size and t_out[state.i_out] <= solver.t:
-            Y[state.i_out] = dense(t_out[state.i_out]) if t_out[state.i_out] < solver.t else solver.y
-            invalid = _validity(Y[state.i_out], settings, grid)
+            why = f"BDF failed: {message}" if bdf.status == "failed" else f"the step budget (max_steps={settings.max_steps}) was exhausted"
+            raise SolverFailure(*_failure(partial, FAILED, f"solver failed at t={bdf.t:.6g}: {why}"))
+        record.append(bdf.t, *sbt.record_entry(model, bdf.y, fun(bdf.t, bdf.y)))
+        if not np.all(np.isfinite(bdf.y)):
+            raise SolverFailure(*_failure(partial, FAILED, f"solver failed at t={bdf.t:.6g}: the solution became non-finite"))
+        dense = bdf.dense_output()
+        while state.i_out < t_out.size and t_out[state.i_out] <= bdf.t:
+            i = state.i_out
+            Y[i] = dense(t_out[i]) if t_out[i] < bdf.t else bdf.y
+            invalid = _validity(layout.shape_part(Y[i]), settings, grid, layout.first)
             if invalid is not None:
-                raise SolverFailure(*_failure(partial, FAILED, f"solver stopped at t={t_out[state.i_out]:.6g}: {invalid}"))
+                raise SolverFailure(*_failure(partial, FAILED, f"solver stopped at t={t_out[i]:.6g}: {invalid}"))
+            wrapped = layout.base and wrap_rotation(Y[i, 3:6])  # the same pose, |theta| <= pi
             state.i_out += 1
             state.wall_s += time.perf_counter() - start
             start = time.perf_counter()
-            tracker.on_output(float(t_out[state.i_out - 1]), state.i_out, t_out.size, partial)
+            tracker.on_output(float(t_out[i]), state.i_out, t_out.size, partial)
             reason = tracker.should_stop()
             if reason is not None and state.i_out < t_out.size:
-                raise SolverFailure(*_failure(partial, INTERRUPTED, f"run interrupted at t={t_out[state.i_out - 1]:.6g} ({reason})"))
-        state.h = float(solver.h_abs)
+                raise SolverFailure(*_failure(partial, INTERRUPTED, f"run interrupted at t={t_out[i]:.6g} ({reason})"))
+            if wrapped and state.i_out < t_out.size:  # BDF's history holds the unwrapped theta
+                solver.restart(float(t_out[i]), Y[i])
+                break
+        state.h = float(solver.bdf.h_abs)
     state.wall_s += time.perf_counter() - start
-    return Trajectory(t_out.copy(), Y, t_out, state, _sbt_stats(state, solver), record=record)
+    return Trajectory(t_out.copy(), Y, t_out, state, solver.stats(), record=record)
 
 
-def _sbt_stats(state: StepperState, solver) -> dict[str, object]:
-    """The statistics of an SBT run (keys as :func:`_stats`; counts of this BDF run's own evaluations added to the stored ones)."""
+class _SbtSolver:
+    """scipy's BDF on the SBT model from (t, y) to t_end, restartable; its evaluation counts
+    accumulate in ``state.stats`` over the restarts (and over a resumed run's earlier part)."""
+
+    def __init__(self, model: sbt.Slender, t: float, y: np.ndarray, t_end: float, settings: SolverSettings, state: StepperState):
+        self.t_end, self.settings, self.state = t_end, settings, state
+        self.fun, self.jac = sbt.timed_rate(model), sbt.timed_jacobian(model)
+        self.done = state.stats[list(_SBT_COUNTS)].copy()  # the counts of the solvers before this one
+        self.bdf = self._new(t, y)
+
+    def _new(self, t: float, y: np.ndarray):
+        from scipy.integrate import BDF
+
+        s = self.settings
+        return BDF(self.fun, t, y, self.t_end, jac=self.jac, rtol=s.rtol, atol=s.atol, max_step=s.h_max,
+                   first_step=min(s.h0, self.t_end - t))  # fmt: skip
+
+    def restart(self, t: float, y: np.ndarray) -> None:
+        """A new BDF from (t, y), the counts so far kept."""
+        self.stats()
+        self.done = self.state.stats[list(_SBT_COUNTS)].copy()
+        self.bdf = self._new(t, y)
+
+    def stats(self) -> dict[str, object]:
+        """The run's statistics (keys as :func:`_stats`)."""
+        return _sbt_stats(self.state, self.bdf, self.done)
+
+
+#: The counters of ``StepperState.stats`` that an SBT run fills from BDF's own (nfev, njev, nlu).
+_SBT_COUNTS = (rodas.S_RHS, rodas.S_JAC, rodas.S_LU)
+
+
+def _sbt_stats(state: StepperState, solver, done: np.ndarray) -> dict[str, object]:
+    """The statistics of an SBT run (keys as :func:`_stats`): this BDF's own evaluation counts added
+    to ``done``, those of the solvers before it (restarts, a resumed run's earlier part)."""
     st = state.stats
-    st[rodas.S_RHS], st[rodas.S_JAC], st[rodas.S_LU] = solver.nfev, solver.njev, solver.nlu
+    st[list(_SBT_COUNTS)] = done + np.array([solver.nfev, solver.njev, solver.nlu])
     return {
         "solver_wall_s": state.wall_s, "n_steps": int(st[rodas.S_STEPS]), "n_rejected": 0,
-        "n_rhs_evals": int(solver.nfev), "n_jac_evals": int(solver.njev), "n_lu": int(solver.nlu), "n_solves": 0,
+        "n_rhs_evals": int(st[rodas.S_RHS]), "n_jac_evals": int(st[rodas.S_JAC]), "n_lu": int(st[rodas.S_LU]), "n_solves": 0,
         "last_step": float(solver.h_abs), "t_reached": float(solver.t), "method": SBT_METHOD,
     }  # fmt: skip
