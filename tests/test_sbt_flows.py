@@ -79,8 +79,8 @@ def test_tilted_spheroid_sediments_at_the_rigid_mobilities_without_turning():
 def test_tilted_uniform_rod_sediments_at_the_rigid_mobilities_at_first_order():
     """The blunt uniform rod: the midpoint discretisation converges at first order (its end cells: 2.1 %,
     1.05 % at N = 30, 60, measured), and the Richardson extrapolation 2 U_60 - U_30 equals the rigid
-    rod's mobility drift to 1e-4 relative (measured 3e-5); its first cell's frame turns by the rod's
-    static bending only (measured 5e-6 rad: gravity against kR_perp = 1e3)."""
+    rod's mobility drift to 1e-4 relative (measured 5.8e-5; the time stepping's part 3e-9); its first cell's frame turns by the rod's
+    bending under its weight only (measured 4.8e-6 rad at kR_perp = 1e3, 4.8e-7 at 1e4)."""
     params, phi = _sbt("uniform", gravity=(0.0, -3.0, 0.0)), -np.pi / 2 + 0.3
     U = _mobility_drift(params, phi)
     (coarse, turn), (fine, _) = (_sedimentation_drift(params, n, phi) for n in (30, 60))
