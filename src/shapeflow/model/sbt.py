@@ -13,7 +13,10 @@ with M the RPY-regularised SBT mobility of :mod:`shapeflow.model.hydro` on the m
 rule, weights dm; local correction from the reference arc length u) and Q_k, r_k the frame and
 position of midpoint k relative to midpoint 0, integrated along u from the state inside the
 right-hand side (dQ/du = Q hat(Pi), dr/du = Q h: Cayley steps through the nodes, second order).
-The state is the rod's, and the mobility depends on the shape alone (Euclidean-invariant).
+The state is the rod's, and the mobility depends on the shape alone (Euclidean-invariant). With a
+background flow or gravity (:mod:`shapeflow.model.fields`) the state starts with the base frame's
+block, the force density carries gravity, b + R^T g, and v_k adds the flow R_k^T G x_k at the
+cell's lab pose (:func:`cell_flow`); Omega is relative to the fluid's rotation, as for the local drag.
 Rotation about the axis and the rotational drag stay local: the rotlet terms of SBT are
 O(aspect^2) smaller than the force terms for a slender rod.
 
