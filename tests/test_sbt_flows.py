@@ -14,13 +14,15 @@ from scipy.interpolate import CubicSpline
 
 import shapeflow as sf
 from shapeflow.io.runfile import load, params_of
-from shapeflow.model import sbt
+from shapeflow.model import dynamics, sbt
+from shapeflow.model.ends import Layout, end_table
 from shapeflow.model.hydro import rigid_resistance
 from shapeflow.model.params import Params
 from shapeflow.numerics.stepping import SolverSettings
 from shapeflow.solve.integrate import SBT_METHOD
 from shapeflow.solve.simulate import resume
 from tests.test_flows import SHEAR, TIGHT, _angle, _flow, _straight_rod, shapeflow
+from tests.test_sbt import _bent_state
 
 #: Stiff enough that the rods stay straight: bending kR_perp, kR_par = 1e3, stretch and shear 1e6.
 STIFF = {"kR_perp": 1e3, "kR_par": 1e3, "kT_perp": 1e6, "kT_par": 1e6}
@@ -38,6 +40,50 @@ def _mu(params: Params) -> float:
 
 def _sbt(profile: str, **fields: object) -> Params:
     return Params(hydro="sbt", aspect=ASPECT, radius_profile=profile, **STIFF, **fields)
+
+
+# ----------------------------------------------------------------------------
+# The kernels
+# ----------------------------------------------------------------------------
+
+GRADIENT = (0.3, 1.0, 0.2, -0.4, 0.1, 0.5, 0.7, -0.2, -0.4)  # a general trace-free velocity gradient
+
+
+def test_stress_free_rod_moves_with_the_flow_as_with_local_drag():
+    """A straight rod without activity in a flow exerts no force (b = 0): its SBT midpoint velocities
+    are the flow at the cells and the fluid's rotation, the local model's to round-off (the same lab
+    poses from the base frame, turned and moved)."""
+    grid = sf.Grid(20)
+    params = _sbt("uniform", flow=GRADIENT)
+    layout = Layout.of(grid, params)
+    y = layout.with_base(np.zeros(layout.n_unknowns - 6), [0.2, -0.1, 0.3], [0.3, -0.5, 1.1])
+    m = sbt.model_of(params, grid)
+    sbt.rate(m, y)
+    local, plain = np.empty((grid.n, 6)), Params(flow=GRADIENT, **STIFF)
+    dynamics.midpoint_velocities(y, plain.coefficients(grid.n + 1), grid.dm, end_table(plain), local)
+    np.testing.assert_allclose(m.rod.V, local, rtol=0, atol=1e-14 * np.abs(local).max())
+    assert np.abs(local[:, :3]).max() > 0.1  # the flow at the cells
+
+
+def test_jvp_with_fields_is_the_derivative_of_the_rhs():
+    """A bent rod in a flow and under gravity: the complex-step J w (through the cells' lab poses and
+    the base frame's block) equals a centred difference of the right-hand side (measured 9e-10 of the
+    largest rate: the difference's O(e^2)), and the runs' difference Jacobian equals the exact one
+    (measured 1.3e-8 relative: forward differences of relative step 1e-7). Tolerances as tests/test_sbt.py's
+    for the rod without fields."""
+    grid = sf.Grid(20)
+    params = Params(alpha=50.0, hydro="sbt", aspect=ASPECT, flow=GRADIENT, gravity=(0.5, -1.0, 2.0))
+    layout = Layout.of(grid, params)
+    y = layout.with_base(_bent_state(grid, twist=0.2), [0.2, -0.1, 0.3], [0.3, -0.5, 1.1])
+    m = sbt.model_of(params, grid)
+    w = np.random.default_rng(0).standard_normal(y.size) * 1e-2
+    J = sbt.jacobian_dense(params, grid, y)
+    e = 1e-6
+    fd = (sbt.rate(m, y + e * w) - sbt.rate(m, y - e * w)) / (2 * e)
+    np.testing.assert_allclose(J @ w, fd, rtol=0, atol=1e-6 * np.abs(fd).max())
+    assert np.abs(J[:6, :3]).max() > 0.5  # the base's rate feels its position: the flow at the cells (|G| = 1)
+    difference = sbt.timed_jacobian(m)(0.0, y)
+    assert np.linalg.norm(difference - J) < 1e-5 * np.linalg.norm(J)
 
 
 # ----------------------------------------------------------------------------
