@@ -189,7 +189,6 @@ def test_stiff_rod_without_rotational_drag_has_b_one():
         np.testing.assert_allclose(_angle(ds), np.arctan2(1.0, 1.0 / np.tan(phi0) + rate * t), atol=2e-7)
 
 
-@pytest.mark.slow
 def test_stiff_uniform_rod_in_shear_tumbles_with_the_period_of_its_resistances():
     """The blunt uniform rod: first order in N (measured -3.69 %, -1.86 % at N = 30, 60), and the
     Richardson extrapolation equals the period of its resistances to 5e-4 (measured 1.7e-4)."""
