@@ -169,6 +169,25 @@ def test_stiff_rod_in_shear_follows_jeffery():
         assert np.abs(phi - cot_law).max() > 2.5e-4  # the rotational drag's term shows (5.5e-4), beyond the tolerance
 
 
+def test_a_run_with_a_field_defaults_to_the_w_method_and_follows_jeffery_at_the_default_rtol():
+    """Without settings a run with a flow uses ROS34PW2 (stepping.FIELDS_METHOD), which keeps its
+    order with the stepper's Jacobian (the fields' pose terms left out): the B = 1 Jeffery case of
+    the test above at the default rtol 1e-6, atol 1e-9. Tolerance 2e-6 rad: measured 8.7e-7 in
+    154 steps (benchmarks/results/flows.json; 1.6e-5 at rtol 1e-5, so the tolerance resolves one
+    decade of rtol), 2.3x for the step sequence; RODAS5, chosen explicitly, still runs and misses
+    it by two orders (measured 3.0e-4 rad; it needs rtol 1e-9, 93859 steps, for 1.0e-6)."""
+    rate, phi0, grid = 2.0, 1.0, Grid(20)
+    params = Params(flow=_flow(SHEAR, rate), gR=1e-8)
+    errors = {}
+    for settings in (None, SolverSettings(method="rodas5")):
+        ds = sf.simulate(params, 1.5, n_out=15, grid=grid, y0=_straight_rod(params, grid, phi0), settings=settings)
+        method = ds.attrs["solver_method"]
+        errors[method] = np.abs(_angle(ds) - np.arctan2(1.0, 1.0 / np.tan(phi0) + rate * ds["t"].values)).max()
+    assert list(errors) == ["ros34pw2", "rodas5"] and ds.attrs["stat_method"].startswith("RODAS5")
+    assert errors["ros34pw2"] < 2e-6
+    assert errors["rodas5"] > 1e-4  # the default matters: RODAS5's order is lost (3.0e-4 measured)
+
+
 def test_stiff_rod_aligns_with_the_stretching_axis():
     """Planar extension u = E (x, -y, 0): tan(phi) = tan(phi0) exp(-2 B E t), the rod turns to the
     stretching axis x at the analytic rate 2 B E; its centre stays at the stagnation point."""
@@ -252,6 +271,7 @@ def test_zero_fields_are_the_paper_rod_bit_for_bit():
     assert zero == Params(alpha=50.0, beta=1.0) and zero.as_dict() == Params(alpha=50.0, beta=1.0).as_dict()
     assert end_table(zero).shape == (2, 3) and Layout.of(grid, zero).base == 0
     a, b = (sf.simulate(p, 0.01, n_out=2, grid=grid) for p in (zero, Params(alpha=50.0, beta=1.0)))
+    assert a.attrs["solver_method"] == b.attrs["solver_method"] == "rodas5"  # no field: today's default method
     for name in ("state", "h", "v", "Omega", "t_step", "v_base"):
         assert np.array_equal(a[name].values, b[name].values), name
 
@@ -284,13 +304,16 @@ def test_run_flags_in_a_subprocess(tmp_path):
     ds = load(out)
     params = params_of(ds)
     assert params.flow == _flow(SHEAR, 5.0) and params.gravity == (0.0, -1.0, 0.0)
+    assert ds.attrs["solver_method"] == "ros34pw2"  # no --method: the W-method with a field
     assert ds["base_r"].shape == (6, 3) and ds["base_r"].values[-1, 1] < 0  # it sinks
     assert shapeflow("reconstruct", out).returncode == 0
     r = load(out)["r"].values
     np.testing.assert_allclose(r[:, 0], ds["base_r"].values - 0.5 * (1 / 20) * load(out)["frames"].values[:, 0, 0], atol=1e-4)
-    ext = shapeflow("run", "--flow", "extension:2", "--n", 20, "--t-end", 0.01, "--n-out", 2, "--out", tmp_path / "e.nc", "--quiet")
+    ext = shapeflow("run", "--flow", "extension:2", "--method", "rodas5", "--n", 20, "--t-end", 0.01, "--n-out", 2,
+                    "--out", tmp_path / "e.nc", "--quiet")  # fmt: skip
     assert ext.returncode == 0, ext.stderr
     assert params_of(load(tmp_path / "e.nc")).flow == _flow(EXTENSION, 2.0)
+    assert load(tmp_path / "e.nc").attrs["solver_method"] == "rodas5"  # an explicit --method wins
     for flags, name in ((("--flow", "shear:x"), "--flow"), (("--flow", "1 2 3"), "--flow"), (("--gravity", "0 1"), "--gravity"),
                         (("--flow", "vortex:1"), "--flow")):  # fmt: skip
         bad = shapeflow("run", *flags, "--t-end", 0.01, "--out", tmp_path / "bad.nc")

@@ -433,6 +433,7 @@ def test_help_version_and_usage_errors_do_not_import_the_numerical_stack(args):
 
 def test_help_defaults_mirror_the_numerical_modules():
     from shapeflow.cli import defaults
+    from shapeflow.numerics import stepping
     from shapeflow.solve import stability, stability_profiles, steady
 
     assert (defaults.MIN_SIZE, defaults.MAX_SIZE, defaults.STABILITY_SIZE) == (
@@ -441,6 +442,7 @@ def test_help_defaults_mirror_the_numerical_modules():
     assert defaults.PROFILE_SIZE == stability_profiles.DEFAULT_SIZE
     assert (defaults.STEADY_SIZE, defaults.SHAPES) == (steady.DEFAULT_SIZE, tuple(steady.SHAPES))
     assert defaults.METHOD == sf.SolverSettings().method
+    assert defaults.FIELDS_METHOD == stepping.FIELDS_METHOD
 
 
 def test_python_m_shapeflow_and_the_public_api_still_work():

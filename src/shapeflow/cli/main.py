@@ -28,7 +28,7 @@ from shapeflow.cli.common import (
     parse_expression,
     refuse_bad_input,
 )
-from shapeflow.cli.defaults import METHOD, PRESET_T_END, T_END
+from shapeflow.cli.defaults import FIELDS_METHOD, METHOD, PRESET_T_END, T_END
 from shapeflow.model.params import PRESETS, ParameterError
 
 NUMBER_OR_EXPRESSION = "A number or an expression in u [L], t [T]."
@@ -182,8 +182,9 @@ LOAD_HELP = {
     "flow": "Background flow u(x) = G x in the lab [1/T] (docs: theory, Flows and gravity): shear:RATE "
     "(u = RATE y e_x, vorticity -RATE e_z), extension:RATE (planar: u = RATE (x, -y, 0), stretching along x, "
     "compressing along y for RATE > 0) or nine numbers \"G11 G12 ... G33\" row by row (trace 0). The rod's first "
-    "cell starts at the origin along x. The rod's rigid motion in a flow is accurate to ~1e-4 only at --rtol 1e-8 or "
-    "tighter (the stepper's Jacobian leaves out the flow's pose terms) [default: none].",
+    "cell starts at the origin along x. The stepper's Jacobian leaves out the flow's pose terms, so a run with a flow "
+    f"or gravity uses {FIELDS_METHOD} without --method (a W-method keeps its order: rigid motion to ~1e-6 at the "
+    "default --rtol); rodas5 would need --rtol 1e-9 for that [default: none].",
     "gravity": "Uniform body force density \"gx gy gz\" in the lab [kR_perp/L^3] (force per length) [default: none].",
 }
 
@@ -290,7 +291,8 @@ def run(
     method: Annotated[
         Optional[str], typer.Option(
             help="Time stepper: rodas5 (order 5), rodas4 (order 4), or the Rosenbrock-W methods ros34pw2 (order 3) and "
-            f"ros34pw3 (order 4, 3 with an old Jacobian), which keep the Jacobian over steps [default: {METHOD}]."
+            f"ros34pw3 (order 4, 3 with an old Jacobian), which keep the Jacobian over steps [default: {METHOD}; "
+            f"{FIELDS_METHOD} with --flow or --gravity]."
         )
     ] = None,
     t_end: Annotated[
@@ -336,7 +338,11 @@ def run(
     """
     from shapeflow.io.runfile import load, save
     from shapeflow.model.grid import Grid
-    from shapeflow.numerics.stepping import SolverFailure, SolverSettings
+    from shapeflow.numerics.stepping import (
+        SolverFailure,
+        SolverSettings,
+        default_method,
+    )
 
     if resume is not None:
         fixed = _given(ctx, FIXED_BY_THE_FILE)
@@ -380,7 +386,8 @@ def run(
         t_end = PRESET_T_END.get(preset, T_END) if t_end is None else t_end
         params = params.replace(temperature=temperature) if temperature > 0.0 else params
         grid = Grid(n=n, spacing=spacing)
-        settings = SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps, **({} if method is None else {"method": method}))
+        chosen = default_method(params.has_fields) if method is None else method
+        settings = SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps, method=chosen)
         if not (math.isfinite(t_end) and t_end > 0):
             raise ParameterError(f"t_end={t_end} must be finite and > 0")
         if dt_out is not None and math.isfinite(dt_out) and 0 < dt_out and t_end / dt_out > MAX_OUTPUTS:

@@ -40,6 +40,8 @@ class SolverSettings:
     chunk: outputs between progress reports.
     method: the Rosenbrock method, one of :data:`shapeflow.numerics.rodas.ALL_METHODS` (the W-methods
         ros34pw2, ros34pw3 keep a Jacobian over several steps, :func:`shapeflow.numerics.rodas.default_reuse`).
+        Settings made without settings given pick it by :func:`default_method` (ros34pw2 with
+        flow or gravity); settings given keep theirs.
     """
 
     rtol: float = 1e-6
@@ -74,6 +76,19 @@ class SolverSettings:
 
     def as_dict(self) -> dict[str, object]:
         return asdict(self)
+
+
+#: The method that runs a model with flow or gravity when the caller chose none (``simulate``
+#: without settings, ``run`` without --method): the stepper's Jacobian leaves out the fields' pose
+#: terms, which a W-method's order tolerates and RODAS's does not (docs/theory.md, "Flows and gravity";
+#: benchmarks/bench_flows.py: 6e-7 rad in shear at rtol 1e-6, against RODAS5's 3e-4).
+FIELDS_METHOD = "ros34pw2"
+
+
+def default_method(has_fields: bool) -> str:
+    """The method of a run whose caller chose none: :data:`FIELDS_METHOD` with flow or gravity
+    (``Params.has_fields``), else ``SolverSettings().method`` (RODAS5)."""
+    return FIELDS_METHOD if has_fields else SolverSettings.method
 
 
 @dataclass

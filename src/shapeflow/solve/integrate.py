@@ -178,7 +178,8 @@ def integrate(
     new Jacobian and factorisation (default: the method's, :func:`shapeflow.numerics.rodas.default_reuse`;
     for measurements); a W-method keeps them across outputs, and a resumed run makes them anew, so
     that it continues a W-method run to the tolerance rather than bit for bit (a RODAS method's
-    resume is exact). Raises
+    resume is exact), except with flow or gravity, where they are made anew at every output (the
+    W-method is then the default, and its resume exact). Raises
     :class:`SolverFailure` (carrying the partial trajectory) when the stepper fails, the state
     leaves the model's validity, or the run is stopped. With ``params.hydro == 'sbt'`` the run is
     scipy's BDF with a dense Jacobian instead (``_integrate_sbt``; docs/theory.md, "Slender-body theory in the integrator").
@@ -233,6 +234,8 @@ def integrate(
     while state.i_out < t_out.size:
         start = time.perf_counter()
         at_output = (state.h, state.ctrl.copy(), state.stats.copy(), len(record))
+        if params.has_fields:  # a W-method's Jacobian made anew at each output: resumes continue bit for bit
+            lin[2][0] = 0.0
         status = rodas.PAUSED
         while status in (rodas.RECORD_FULL, rodas.PAUSED):
             if record.full:

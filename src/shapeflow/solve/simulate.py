@@ -30,6 +30,7 @@ from shapeflow.numerics.stepping import (
     SolverSettings,
     StepperState,
     Trajectory,
+    default_method,
     output_times,
 )
 from shapeflow.solve.brownian import thermal_dataset
@@ -97,7 +98,8 @@ def simulate(
     t_end: final time [T], finite and > 0;
     n_out: output intervals (default 200, i.e. 201 frames) or ``dt_out``: output spacing [T];
     grid: default ``Grid(100)`` (N = 100 uniform intervals); settings: default
-    ``SolverSettings()`` (RODAS5, rtol 1e-6, atol 1e-9);
+    ``SolverSettings()`` (RODAS5, rtol 1e-6, atol 1e-9), with flow or gravity
+    ``SolverSettings(method="ros34pw2")`` (:func:`shapeflow.numerics.stepping.default_method`);
     y0: initial condition, default "paper" (eps0 = 1e-3), or "random" with ``seed`` (>= 0,
     default 0), a pair (h, Pi) of node arrays (N+1, 3) or callables of u, or an interior state
     array from :mod:`shapeflow.model.initial`;
@@ -121,7 +123,7 @@ def simulate(
     stops early raises :class:`SolverFailure` whose ``.dataset`` holds the partial trajectory.
     """
     grid = Grid() if grid is None else grid
-    settings = SolverSettings() if settings is None else settings
+    settings = SolverSettings(method=default_method(params.has_fields)) if settings is None else settings
     t_out = output_times(t_end, n_out, dt_out)
     check_output_size(t_out.size, grid)
     y = initial_state(grid, y0, seed, params=params)
