@@ -8,6 +8,7 @@ interrupted by SIGINT/SIGTERM (every finished point is stored; rerun the same co
 from __future__ import annotations
 
 import json
+import math
 import signal
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -213,20 +214,28 @@ def phase_diagram(
     store: Annotated[Path, typer.Argument(help="A store written by 'shapeflow sweep'.")],
     out: Annotated[Path, typer.Option(help="Figure file (PNG, SVG, PDF by suffix).")] = Path("phase.png"),
     overwrite: Annotated[bool, typer.Option(help=OVERWRITE_HELP)] = False,
-    x: Annotated[str, typer.Option(help="Horizontal axis (an activity).")] = "alpha",
-    y: Annotated[str, typer.Option(help="Vertical axis (an activity).")] = "beta",
+    x: Annotated[str, typer.Option(help="Horizontal axis: an activity, temperature or another swept parameter.")] = "alpha",
+    y: Annotated[str, typer.Option(help="Vertical axis: an activity, temperature or another swept parameter.")] = "beta",
+    quantity: Annotated[
+        str | None,
+        typer.Option(help="Colour the plane by this outcome's mean over the seeds (<NAME>_mean, one cell per point), "
+                     "e.g. speed, rotation_rate, kappa_bar, persistence_length, instead of the attractor class."),
+    ] = None,
     boundaries: Annotated[
         bool, typer.Option(help="Draw the linear-stability curves ((alpha, beta), delta = eps = 0).")
     ] = True,
     as_json: Annotated[bool, typer.Option("--json", help="Print the counts as one JSON object.")] = False,
 ) -> None:
     """Draw the classified plane of a sweep (with the linear-stability curves of the (alpha, beta)
-    plane over it, like Fig. 3g) and print the number of points of each class."""
+    plane over it, like Fig. 3g) and print the number of points of each class; with --quantity,
+    the plane coloured by an outcome's ensemble mean (thermal sweeps: seeds merged), whose cells
+    (mean, standard error, seeds) are printed too."""
     from shapeflow.sweep.driver import SweepStore
     from shapeflow.viz.phase_plots import (
         class_counts,
         phase_diagram_figure,
         plane_axes,
+        plane_quantity,
         stability_curves,
     )
 
@@ -235,18 +244,35 @@ def phase_diagram(
     if view.sizes["point"] == 0:
         fail(f"{store} holds no points yet")
     plane_axes(view, x, y)
+    cells = None if quantity is None else plane_quantity(view, x, y, quantity)
     curves = stability_curves(view) if boundaries and (x, y) == ("alpha", "beta") else None
-    path = phase_diagram_figure(view, out, x, y, curves)
+    path = phase_diagram_figure(view, out, x, y, curves, quantity)
     counts = class_counts(view)
     if as_json:
-        typer.echo(json.dumps({"counts": counts, "figure": str(path), "boundaries": curves is not None}))
+        body = {"counts": counts, "figure": str(path), "boundaries": curves is not None}
+        if cells is not None:
+            body["quantity"] = {"name": quantity, "axes": [x, y], **{k: [_finite_or_none(v) for v in vs] for k, vs in cells.items()}}
+        typer.echo(json.dumps(body))
         return
     typer.echo(_counts_table(counts))
+    if cells is not None:
+        typer.echo(_cells_table(cells, x, y, quantity))
     missing = boundaries and curves is None
     typer.echo(
         f"figure: {path}"
         + (" (no stability curves: not the (alpha, beta) plane at delta = eps = 0)" if missing else "")
     )
+
+
+def _finite_or_none(value: float) -> float | None:
+    """JSON has no NaN: an undefined mean or error is null."""
+    return value if math.isfinite(value) else None
+
+
+def _cells_table(cells: dict[str, list], x: str, y: str, name: str) -> str:
+    rows = [f"{x:>12} {y:>12} {name + ' mean':>20} {'sem':>10} {'seeds':>6}"]
+    rows += [f"{a:12.6g} {b:12.6g} {m:20.6g} {e:10.3g} {k:6d}" for a, b, m, e, k in zip(*cells.values(), strict=True)]
+    return "\n".join(rows)
 
 
 def register(app: typer.Typer) -> None:
