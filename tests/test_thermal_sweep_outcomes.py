@@ -11,8 +11,12 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 import xarray as xr
 
+import shapeflow as sf
+from shapeflow.numerics.stepping import SolverFailure
+from shapeflow.solve import brownian
 from shapeflow.sweep import driver as sw
 from shapeflow.viz import phase_plots
 from shapeflow.viz.style import new_figure
@@ -57,3 +61,39 @@ def test_phase_diagram_of_a_thermal_sweep_colours_the_plane_by_the_mean_over_see
     assert "Traceback" not in bad.stderr and not (tmp_path / "bad.png").exists()
     across = _shapeflow("phase-diagram", str(store), "--out", str(tmp_path / "ab.png"))
     assert across.returncode == 2 and "varies temperature" in across.stderr
+
+
+def test_a_failed_brownian_point_is_recorded_once_with_its_diagnosis_and_not_retried(tmp_path, monkeypatch):
+    """A thermal step whose Newton iteration keeps failing (the compiled stepper patched to fail
+    from its 4th call: after 3 outputs of 5 steps, t = 1.5e-3) is halved MAX_HALVINGS times, then the
+    run stops: simulate raises a SolverFailure from the BrownianFailure with the run to its last
+    output, and the sweep records the point failed once, with that diagnosis, not retryable (the
+    same seed and dt fail the same way); only --retry-failed reruns it, once."""
+    calls, real = [0], brownian.run_steps
+
+    def failing(*args):
+        calls[0] += 1
+        return real(*args) if calls[0] <= 3 else -1  # -1: the chunk's first step failed
+
+    monkeypatch.setattr(brownian, "run_steps", failing)
+    with pytest.raises(SolverFailure) as info:
+        sf.simulate(sf.Params(temperature=0.1), 0.05, n_out=100, grid=sf.Grid(12), seed=0)
+    assert isinstance(info.value.__cause__, brownian.BrownianFailure)
+    assert info.value.dataset.sizes["t"] == 4 and info.value.dataset.attrs["thermal_dt"] == pytest.approx(1e-4)
+    message = str(info.value)
+    assert f"t=0.0015 failed after {brownian.MAX_HALVINGS} halvings (down to dt=1.5625e-06)" in message  # 1e-4 / 2^6
+    assert calls[0] == 3 + 1 + brownian.MAX_HALVINGS  # the chunk, then the first half at each depth
+    calls[0] = 0
+    store = sw.SweepStore(tmp_path / "s.zarr", sw.SweepSettings(t_end=0.05, n=12, n_out=100))
+    points = sw.with_seeds(sw.grid_points({"temperature": [0.1]}), 1)
+    report = sw.run_sweep(store, points, sw.InlineExecutor())
+    assert (report.computed, report.failed, report.retried) == (1, 1, 0) and calls[0] == 3 + 1 + brownian.MAX_HALVINGS
+    (record,) = store.records().values()
+    assert record["status"] == "failed" and record["attempts"] == 1 and record["retryable"] is False
+    assert record["message"] == message and record["history"] == [] and record["solver"]["n_steps"] == 15
+    again = sw.run_sweep(store, points, sw.InlineExecutor())
+    assert (again.skipped, again.computed) == (1, 0)  # final: a rerun of the same sweep leaves it
+    forced = sw.run_sweep(store, points, sw.InlineExecutor(), retry_failed=True)
+    assert (forced.computed, forced.failed, forced.retried) == (1, 1, 0)
+    (record,) = store.records().values()
+    assert record["attempts"] == 2 and record["history"] == [f"attempt 1: {message}"]

@@ -27,7 +27,15 @@ from shapeflow.model.grid import Grid
 from shapeflow.model.initial import pack
 from shapeflow.model.noise import FIELDS, equilibrium_std, fast_modes, velocity_noise_std
 from shapeflow.model.params import ParameterError, Params
-from shapeflow.numerics.stepping import COMPLETE, INTERRUPTED, SolverFailure, SolverSettings, StepperState, Trajectory
+from shapeflow.numerics.stepping import (
+    COMPLETE,
+    FAILED,
+    INTERRUPTED,
+    SolverFailure,
+    SolverSettings,
+    StepperState,
+    Trajectory,
+)
 from shapeflow.numerics.stochastic import REDRAWN, SCHEMES, run_steps, workspace
 from shapeflow.solve.tracking import Tracker, tracker_of
 
@@ -42,7 +50,10 @@ MAX_HALVINGS = 6
 
 
 class BrownianFailure(RuntimeError):
-    """A step failed even after MAX_HALVINGS halvings."""
+    """A step failed even after MAX_HALVINGS halvings; ``.run`` is the run to its last output
+    (set by :func:`brownian`). The same seed and dt fail the same way."""
+
+    run: "BrownianRun | None" = None
 
 
 class BrownianStopped(RuntimeError):
@@ -124,7 +135,8 @@ def brownian(
     it exactly; progress(t) is called at every output, and ``tracker``
     (:class:`~shapeflow.solve.tracking.Tracker`) is told of every output, its ``partial`` giving
     the run so far; when its should_stop() gives a reason the run stops at that output with
-    :class:`BrownianStopped`. The noise of step k is row k of one PCG64 stream (6 N velocity normals, then
+    :class:`BrownianStopped`; a step that fails after :data:`MAX_HALVINGS` halvings raises
+    :class:`BrownianFailure` with the run to its last output. The noise of step k is row k of one PCG64 stream (6 N velocity normals, then
     6 (N-1) shift normals), and a halved step's bridge comes from a generator seeded with
     (seed, k), so the run does not depend on how it is cut.
     """
@@ -151,9 +163,10 @@ def brownian(
     energies = np.full((n_steps, 4), np.nan)
     states, times, poses = [y.copy()], [k * dt], [pose.copy()]
     newton = halved = 0
+    k_out = k  # steps done at the last output
 
     def partial(status: str = "", message: str = "") -> BrownianRun:
-        return BrownianRun(np.array(times), np.array(states), energies[:k].copy(), dt, temperature, scheme, newton,
+        return BrownianRun(np.array(times), np.array(states), energies[:k_out].copy(), dt, temperature, scheme, newton,
                            halved, rng.bit_generator.state, np.array(poses))  # fmt: skip
 
     tracker = Tracker() if tracker is None else tracker
@@ -173,12 +186,18 @@ def brownian(
                 break
             done += -r - 1
             bridge = np.random.Generator(np.random.PCG64([seed, k + done]))
-            newton += _halved_step(y, Z[done], 0, dt, temperature, coef, grid, scale, (theta, c, redrawn, modes), ws,
-                                   bridge, energies[k + done], pose)  # fmt: skip
+            try:
+                newton += _halved_step(y, Z[done], 0, dt, temperature, coef, grid, scale, (theta, c, redrawn, modes), ws,
+                                       bridge, energies[k + done], pose)  # fmt: skip
+            except BrownianFailure as failure:
+                failure.args = (f"the step from t={(k + done) * dt:.6g} {failure}",)
+                failure.run = partial()
+                raise
             halved += 1
             done += 1
         k += m
         if k % stride == 0 or k == n_steps:
+            k_out = k
             states.append(y.copy())
             times.append(k * dt)
             poses.append(pose.copy())
@@ -199,7 +218,7 @@ def _halved_step(y, Z, depth, dt, temperature, coef, grid, scale, scheme, ws, rn
     full step: a redraw is exact whatever modes it draws)."""
     theta, c, redrawn, modes = scheme
     if depth >= MAX_HALVINGS:
-        raise BrownianFailure(f"a step failed after {MAX_HALVINGS} halvings (dt={dt * 2.0 ** -depth:g})")
+        raise BrownianFailure(f"failed after {MAX_HALVINGS} halvings (down to dt={dt:g})")  # dt: this depth's step
     eta = rng.standard_normal(Z.shape)
     h = 0.5 * dt
     std = velocity_noise_std(coef, grid.dm, temperature, h)
@@ -241,7 +260,9 @@ def thermal_dataset(
     ``checkpoint(partial Dataset)``;
     a stop request raises :class:`SolverFailure` whose ``.dataset`` is the run so far (status
     interrupted). ``resume_from``: such a Dataset, continued exactly (the same bits as a run
-    that never stopped)."""
+    that never stopped). A step that fails after :data:`MAX_HALVINGS` halvings raises
+    :class:`SolverFailure` (status failed, ``.dataset`` the run to its last output) from the
+    :class:`BrownianFailure`."""
     interval = float(t_out[1] - t_out[0])
     if not (np.isfinite(dt_max) and dt_max > 0.0):
         raise ParameterError(f"dt_max={dt_max} must be finite and > 0")
@@ -278,14 +299,21 @@ def thermal_dataset(
         if checkpoint is not None:
             checkpoint(dataset(run, INTERRUPTED, f"checkpoint at t={run.t[-1]:.6g}; resume to continue", time.perf_counter() - start))
 
+    def stopped(run: BrownianRun, status: str, message: str) -> SolverFailure:
+        """A SolverFailure of ``status`` whose ``.dataset`` is the run to its last output."""
+        failure = SolverFailure(message, Trajectory(run.t, run.states, t_out, StepperState(), {}, status, message))
+        failure.dataset = dataset(run, status, message, time.perf_counter() - start)
+        return failure
+
     trackers = tracker_of(checkpoint=save, checkpoint_every=checkpoint_every, tracker=tracker)
     try:
         scheme = (scheme or DEFAULT_SCHEME) if before is None else before.scheme  # a resumed run keeps its scheme
         run = brownian(params, float(t_out[-1]), dt, params.temperature, seed, grid, n_out, y0, scheme, resume, tracker=trackers)
     except BrownianStopped as stop:
-        failure = SolverFailure(str(stop), Trajectory(stop.run.t, stop.run.states, t_out, StepperState(), {}, INTERRUPTED, str(stop)))
-        failure.dataset = dataset(stop.run, INTERRUPTED, str(stop), time.perf_counter() - start)
-        raise failure from None
+        raise stopped(stop.run, INTERRUPTED, str(stop)) from None
+    except BrownianFailure as failure:
+        message = f"thermal run failed: {failure} (the same seed and dt fail the same way)"
+        raise stopped(failure.run, FAILED, message) from failure
     return dataset(run, COMPLETE, "ok", time.perf_counter() - start)
 
 

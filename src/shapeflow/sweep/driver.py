@@ -54,12 +54,14 @@ from shapeflow.io.runfile import FileFormatError, write_atomic
 from shapeflow.model.grid import Grid
 from shapeflow.model.params import ACTIVITIES, CHOICES, VECTORS, ParameterError, Params
 from shapeflow.numerics.stepping import SolverFailure, SolverSettings
+from shapeflow.solve.brownian import BrownianFailure
 from shapeflow.solve.simulate import simulate
 
 SCHEMA_VERSION = 1
 MANIFEST = "sweep.json"
 POINTS = "points"
-#: Attempts per point: a failed point is recorded, then retried once.
+#: Attempts per point: a failed point is recorded, then retried once (unless its record says
+#: ``retryable: false``: a thermal step failure, which the same seed and dt repeat).
 MAX_ATTEMPTS = 2
 #: Restarts of a broken local pool (a worker process died) without a point finishing in between.
 MAX_POOL_RESTARTS = 3
@@ -251,7 +253,10 @@ def run_point(params: Mapping[str, float], settings: SweepSettings, attempt: int
     """Simulate and classify one point; a JSON-able record. Pure: the same inputs give the same
     record (``run`` holds the only machine-dependent entries: wall and CPU time, host, process,
     warnings).
-    A solver failure gives ``status = "failed"`` with the solver's diagnosis in ``message``."""
+    A solver failure gives ``status = "failed"`` with the solver's diagnosis in ``message``; a
+    thermal step that failed after its halvings (:class:`shapeflow.solve.brownian.BrownianFailure`)
+    also ``retryable = False``: a retry, with the same seed and dt, would fail the same way, and
+    another seed or dt would change the ensemble."""
     start, cpu = time.perf_counter(), time.process_time()
     values, seed = split_seed(params)
     p = Params(**values)
@@ -277,6 +282,8 @@ def run_point(params: Mapping[str, float], settings: SweepSettings, attempt: int
         except SolverFailure as failure:
             ds = getattr(failure, "dataset", ds)
             record.update(status="failed", message=str(failure), classification=None)
+            if isinstance(failure.__cause__, BrownianFailure):
+                record["retryable"] = False
     record["solver"] = _solver_stats(ds)
     record["run"] = {
         "wall_s": time.perf_counter() - start,
@@ -801,7 +808,8 @@ class Task:
 
 def todo(store: SweepStore, points: Sequence[Mapping[str, float]], retry_failed: bool = False) -> list[Task]:
     """The points the store lacks: missing ones (up to :data:`MAX_ATTEMPTS` attempts), failed ones
-    with attempts left, and with ``retry_failed`` every failed one (:data:`MAX_ATTEMPTS` more)."""
+    with attempts left, and with ``retry_failed`` every failed one (:data:`MAX_ATTEMPTS` more; one
+    more for a failure that is not ``retryable``, which only a new attempt asked for reruns)."""
     stored = store.records()
     out: dict[str, Task] = {}
     for params in points:
@@ -810,7 +818,10 @@ def todo(store: SweepStore, points: Sequence[Mapping[str, float]], retry_failed:
         if key in out or (previous is not None and previous["status"] != "failed"):
             continue
         done = 0 if previous is None else previous["attempts"]
-        last = done + MAX_ATTEMPTS if retry_failed else MAX_ATTEMPTS
+        if previous is not None and not previous.get("retryable", True):
+            last = done + 1 if retry_failed else done
+        else:
+            last = done + MAX_ATTEMPTS if retry_failed else MAX_ATTEMPTS
         if done < last:
             out[key] = Task(dict(params), done + 1, last, previous)
     return list(out.values())
@@ -831,7 +842,7 @@ def run_sweep(
 ) -> SweepReport:
     """Compute every point of ``points`` the store lacks (:func:`todo`) on ``executor``, committing
     each record as it arrives. A failed point is committed (recorded) and resubmitted until its
-    last attempt; a broken local pool is restarted (at most :data:`MAX_POOL_RESTARTS` times in a
+    last attempt, unless its record is not ``retryable``; a broken local pool is restarted (at most :data:`MAX_POOL_RESTARTS` times in a
     row) and what was in flight resubmitted. ``progress(report)`` at the start and after each point."""
     start = time.perf_counter()
     unique = {point_key(p, store.settings): p for p in points}
@@ -865,7 +876,7 @@ def run_sweep(
                 )
             restarts = 0
             store.commit(_with_history(record, task.previous))
-            if record["status"] == "failed" and task.attempt < task.last:
+            if record["status"] == "failed" and record.get("retryable", True) and task.attempt < task.last:
                 report.retried += 1
                 submit(task.retry(record))
                 continue
