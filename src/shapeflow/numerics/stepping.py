@@ -81,7 +81,7 @@ class SolverSettings:
 #: The method that runs a model with flow or gravity when the caller chose none (``simulate``
 #: without settings, ``run`` without --method): the stepper's Jacobian leaves out the fields' pose
 #: terms, which a W-method's order tolerates and RODAS's does not (docs/theory.md, "Flows and gravity";
-#: benchmarks/bench_flows.py: 6e-7 rad in shear at rtol 1e-6, against RODAS5's 3e-4).
+#: benchmarks/bench_flows.py: 8.7e-7 rad in shear at rtol 1e-6, against RODAS5's 3.0e-4).
 FIELDS_METHOD = "ros34pw2"
 
 
