@@ -11,7 +11,7 @@ import xarray as xr
 
 from shapeflow.io.runfile import grid_of
 from shapeflow.model.grid import Grid
-from shapeflow.model.noise import FIELDS
+from shapeflow.model.noise import FIELDS, elastic_energies
 from shapeflow.model.params import ParameterError
 from shapeflow.numerics.se3 import so3_exp
 
@@ -28,6 +28,16 @@ def equipartition(mean_energy: dict[str, tuple[float, float]], grid: Grid, tempe
         unit = DOF[field] * grid.n_interior * temperature / 2
         out[field] = (mean / unit, err / unit)
     return out
+
+
+def field_energy_ratios(states: np.ndarray, coef: np.ndarray, grid: Grid, temperature: float) -> np.ndarray:
+    """Elastic energy per field of each state over its equipartition value dof (N-1) kB T / 2,
+    (n, 4) in the order of :data:`shapeflow.model.noise.FIELDS`, for states (n, 6 (N-1)) and the
+    node coefficients ``coef`` (``Params.coefficients(N + 1)``)."""
+    out = np.empty((len(states), 4))
+    for i, y in enumerate(states):
+        elastic_energies(y, coef, grid.dn, out[i])
+    return out / (np.array([DOF[f] for f in FIELDS]) * grid.n_interior * temperature / 2)
 
 
 def tangent_correlation(states: np.ndarray, grid: Grid, max_lag: int) -> np.ndarray:
@@ -251,3 +261,20 @@ def end_to_end_distance(states: np.ndarray, grid: Grid) -> np.ndarray:
         R = R @ so3_exp(Pi[:, j] * grid.dm[j])
         r = r + grid.dm[j] * 0.5 * R[:, :, 0]
     return np.linalg.norm(r, axis=1)
+
+
+def weak_order_fit(dt: np.ndarray, change: np.ndarray, error: np.ndarray) -> tuple[float, float, float]:
+    """Weak order from coupled refinement levels: the changes m(dt_j) - m(dt_j / 2) (n,) of a
+    stationary moment between levels dt_j (n,) [T], with their standard errors (n,), fitted
+    (weighted least squares in the logarithms) as C dt^p (1 - 2^-p), i.e. a bias m(dt) - m(0) = C dt^p.
+    Returns (p, its standard error, C). Needs n >= 2 changes of one sign."""
+    dt, change, error = (np.asarray(a, dtype=float) for a in (dt, change, error))
+    if dt.size < 2 or not (np.all(change > 0) or np.all(change < 0)):
+        raise ParameterError(f"changes {change} must be >= 2 and of one sign for a power law")
+    w = (np.abs(change) / error) ** 2  # 1 / var(log |change|)
+    x, yl = np.log(dt), np.log(np.abs(change))
+    xm, ym = np.sum(w * x) / w.sum(), np.sum(w * yl) / w.sum()
+    p = float(np.sum(w * (x - xm) * (yl - ym)) / np.sum(w * (x - xm) ** 2))
+    p_err = float(1.0 / np.sqrt(np.sum(w * (x - xm) ** 2)))
+    c = float(np.sign(change[0]) * np.exp(ym - p * xm) / (1.0 - 2.0**-p))
+    return p, p_err, c

@@ -48,7 +48,15 @@ from numba import njit
 
 from shapeflow.model.dynamics import _hat, rhs_from_velocities
 from shapeflow.model.ends import PAPER_ENDS
-from shapeflow.model.noise import N_STIFF, elastic_energies, gradient_velocities
+from shapeflow.model.noise import (
+    N_STIFF,
+    elastic_energies,
+    equilibrium_std,
+    gradient_velocities,
+    kinematic_matrix,
+    midpoint_drags,
+    velocity_noise_std,
+)
 from shapeflow.numerics.linalg import bt_factor, bt_solve
 
 #: The schemes, as (theta, c) of the module text; ``midpoint-redraw`` (passive rods) is the
@@ -338,3 +346,26 @@ def run_steps(y, Z, S, std, scale, coef, dm, dn, dt, theta, c, ws, energies, pos
             replace_pose(pose, before, after, dm)
         elastic_energies(y, coef, dn, energies[k])
     return total
+
+
+def linear_variance_ratio(coef: np.ndarray, dm: np.ndarray, dn: np.ndarray, dt: float, scheme: str) -> np.ndarray:
+    """Stationary variance of each unknown over Boltzmann's kB T / (k dn) (6 (N-1),) for the step
+    ``scheme`` linearised about the straight rod (passive, the stiff fields dynamic: the schemes
+    of :data:`SCHEMES` other than the redrawn ones), from the discrete Lyapunov equation
+    C = R C R^T + Q of y1 = R y0 + noise, J = -A Gamma^-1 A^T H the model's linear Jacobian
+    (A: the kinematics, dense). Independent of kB T. Euler's is 1 / (1 + lambda dt / 2) per mode."""
+    import scipy.linalg
+
+    if scheme in REDRAWN:
+        raise ValueError(f"scheme={scheme!r}: the redrawn scheme has no linear step of the full model")
+    theta, c = SCHEMES[scheme]
+    m = 6 * (dm.shape[0] - 1)
+    A = kinematic_matrix(np.zeros(m), coef, dm, dn)
+    gi = 1.0 / (midpoint_drags(coef) * dm[:, None]).reshape(-1)
+    H = equilibrium_std(coef, dn, 1.0) ** -2  # the Hessian diag(k dn)
+    J = -(A * gi) @ A.T * H[None, :]
+    inv = np.linalg.inv(np.eye(m) - theta * dt * J)
+    B = dt * A * velocity_noise_std(coef, dm, 1.0, dt).reshape(-1)[None, :]
+    Q = inv @ (B @ B.T + (c * dt) ** 2 * (J / H[None, :]) @ J.T) @ inv.T
+    C = scipy.linalg.solve_discrete_lyapunov(inv @ (np.eye(m) + (1.0 - theta) * dt * J), Q)
+    return np.diag(C) * H

@@ -211,6 +211,63 @@ def brownian(
                        rng.bit_generator.state, np.array(poses))  # fmt: skip
 
 
+def refinement_levels(
+    params: Params,
+    t_end: float,
+    dt_max: float,
+    levels: int,
+    temperature: float,
+    seed: int = 0,
+    grid: Grid | None = None,
+    y0: np.ndarray | None = None,
+    scheme: str = DEFAULT_SCHEME,
+) -> list[np.ndarray]:
+    """The same Brownian path integrated with the steps dt_max / 2^j, j = 0 .. levels - 1 [T]
+    (coupled levels, for weak-order measurements: a moment's change between two levels has
+    far less variance than either). The finest level's normals are :func:`brownian`'s stream
+    (so that level is ``brownian(..., dt_max / 2^(levels-1), ...)`` to the bit where that run halves
+    no step); each coarser
+    step's are those of its two halves summed over sqrt 2 (the velocity normals: the same
+    thermal impulse; the shift normals likewise). Returns per level the states (steps of dt_max,
+    6 (N-1)) after each step of dt_max. A failed Newton step raises :class:`BrownianFailure` (no
+    halving: it would break the coupling)."""
+    check_thermal(temperature, seed, dt_max, scheme)
+    if temperature == 0.0 or isinstance(levels, bool) or not isinstance(levels, int) or levels < 1:
+        raise ParameterError(f"temperature={temperature} must be > 0 and levels={levels!r} an integer >= 1")
+    grid = Grid() if grid is None else grid
+    coef = params.coefficients(grid.n + 1)
+    scale = equilibrium_std(coef, grid.dn, temperature)
+    theta, c = SCHEMES[scheme]
+    redrawn = scheme in REDRAWN
+    rng = np.random.Generator(np.random.PCG64(seed))
+    n_steps, per = max(1, round(t_end / dt_max)), 2 ** (levels - 1)
+    y = [np.zeros(grid.n_unknowns) if y0 is None else np.array(y0, dtype=float) for _ in range(levels)]
+    poses = [np.vstack([np.eye(3), np.zeros((1, 3))]) for _ in range(levels)]
+    dts = [dt_max / 2**j for j in range(levels)]
+    modes = [(fast_modes(coef, grid.dm, grid.dn, h) if redrawn else (np.zeros((2 * grid.n_interior, 0)),) * 2) + (temperature,) for h in dts]
+    stds = [velocity_noise_std(coef, grid.dm, temperature, h) for h in dts]
+    ws, nz = workspace(grid.n), 6 * grid.n
+    states = [np.empty((n_steps, grid.n_unknowns)) for _ in range(levels)]
+    chunk = max(1, CHUNK // per)
+    for k in range(0, n_steps, chunk):
+        m = min(chunk, n_steps - k)
+        W = rng.standard_normal((m * per, nz + grid.n_unknowns))
+        for j in reversed(range(levels)):
+            f = 2**j  # steps of this level per step of dt_max
+            energies = np.empty((m * f, 4))
+            Z = np.ascontiguousarray(W[:, :nz]).reshape(m * f, grid.n, 6)
+            S = np.ascontiguousarray(W[:, nz:])
+            for i in range(m):
+                r = run_steps(y[j], Z[i * f : (i + 1) * f], S[i * f : (i + 1) * f], stds[j], scale, coef, grid.dm,
+                              grid.dn, dts[j], theta, c, ws, energies[i * f : (i + 1) * f], poses[j], redrawn, *modes[j])  # fmt: skip
+                if r < 0:
+                    raise BrownianFailure(f"level dt={dts[j]:g}: Newton failed at step {(k + i) * f - r - 1}")
+                states[j][k + i] = y[j]
+            if j > 0:
+                W = (W[0::2] + W[1::2]) / np.sqrt(2.0)
+    return states
+
+
 def _halved_step(y, Z, depth, dt, temperature, coef, grid, scale, scheme, ws, rng, energy_row, pose) -> int:
     """Advance y over dt as two steps dt / 2, the velocity noise xi = std(dt) Z split by a
     Brownian bridge (xi +- std(dt) eta for the two halves), fresh shifts (and redraws) for each;
