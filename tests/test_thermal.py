@@ -197,7 +197,7 @@ def test_tangent_correlation_decays_with_the_persistence_length(temperature):
 def test_redrawn_midpoint_is_closer_to_boltzmann_than_the_shifted_scheme():
     """l_p = L, N = 10, dt = 1e-4, 1 T: ``midpoint-redraw``'s fitted l_p and rod-summed curvature
     variance (over Boltzmann's kB T sum dn) are closer to 1 than the shifted scheme's, which is off
-    by more than 5% in both (docs/theory.md: neither has a weak order yet; at dt = 1e-3 the two
+    by more than 5% in both (docs/theory.md: midpoint-redraw converges to a biased measure as dt -> 0; at dt = 1e-3 the two
     differ by less than one run's scatter, 5%)."""
     grid, temperature, dt = Grid(10), 1.0, 1e-4
     errors = {}
