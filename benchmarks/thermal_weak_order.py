@@ -23,7 +23,8 @@ give each energy's bias in the linear limit: drift-implicit Euler's is 1 / (1 + 
 mode, the shifted Euler and midpoint schemes' is 0 (their bias is nonlinear).
 
 The diagnosis of ``midpoint-redraw`` (``--diagnosis``): :func:`fast_modes_only` (the redraw without
-its stiff reset) and :func:`reset_drift_removed` (the reset's drift, :class:`ResetDrift`, subtracted).
+its stiff reset) and :func:`redraw_with_drift` (the reset's drift subtracted; in the system
+:data:`STIFFER`, the constrained drift added: :class:`StiffLimitDrift`).
 
 Run: PYTHONPATH=src python benchmarks/thermal_weak_order.py [--schemes ...] [--t-end 2] [--seeds 1 2]
 [--diagnosis]; writes benchmarks/results/thermal_weak_order.json (rows per scheme and seed; the
@@ -70,6 +71,10 @@ GRID = Grid(8)
 TEMPERATURE = 1.0
 #: Largest step and number of levels per scheme: the finest step has lambda_max dt <= 0.2-0.4.
 LEVELS = {"euler": (1e-4, 4), "shifted-euler": (2e-4, 4), "midpoint": (2e-4, 4), "midpoint-redraw": (2e-4, 4)}
+#: Stiffer strains and twist (rates 3e4-2.5e6 / T, bending 203-8170 / T): at dt = 1e-4 the stiff
+#: fields are unresolved (lambda dt = 3-250) and every bending mode resolved, as at N = 50, dt = 1e-3
+#: for the first bending pair; for the stiff limit's constrained drift (:class:`StiffLimitDrift`).
+STIFFER = Params(kT_par=1e4, kT_perp=1e4, kR_par=1e2, gR=0.03)
 MOMENTS = ("strain", "bending", "summed_curvature", "end_to_end")
 #: Block means per level (the slowest mode relaxes in 1/189 T: a block of 2 T / 20 holds ~20).
 BLOCKS = 20
@@ -160,58 +165,109 @@ def fast_modes_only(t_end: float, dt: float, seed: int) -> dict:
             **{f"{name}_bias": [round(v - 1.0 if i == 0 else v, 5) for i, v in enumerate(block_mean(mine[name]))] for name in ("strain", "bending")}}  # fmt: skip
 
 
-class ResetDrift:
-    """The drift that resetting the stiff fields z = (w, Pi1) to 0 before each step leaves: within
-    the step z answers the noise (z_mid ~ dt A_z xi / 2), so the soft rates keep the Stratonovich
-    term kB T sum_l d_(z_l) M_(x z_l) of the z-x coupling, while the drift of z's stress
-    fluctuations that cancels it at equilibrium (-kB T sum_l d_(z_l) M_(x z_l), from z ~ Boltzmann)
-    is gone. A(y) is affine in y, so d(A)/d(z_l) is a constant matrix; the drift at x is
-    s(x) = kB T sum_(l, k) d_(z_l) A_(x, k) A_(z_l, k)(x, 0) / (g dm)_k (M = A (g dm)^-1 A^T;
-    the term A_x d_(z_l) A_(z_l) vanishes: the noise fields are divergence-free)."""
+class StiffLimitDrift:
+    """Drifts of the stiff limit as ``midpoint-redraw`` takes it, on dense matrices (small N).
+    A(y) is affine in y, so A(y) = A(0) + sum_i y_i dA_i with constant dA_i.
 
-    def __init__(self, params: Params = PARAMS, grid: Grid = GRID, temperature: float = TEMPERATURE):
-        self.coef, self.grid, self.temperature = params.coefficients(grid.n + 1), grid, temperature
+    ``reset``: resetting the stiff fields z = (w, Pi1) to 0 before each step, at steps that
+    resolve them: within the step z answers the noise (z_mid ~ dt A_z xi / 2), so the soft rates
+    keep the Stratonovich term kB T sum_l d_(z_l) M_(x z_l) of the z-x coupling, while the drift of
+    z's stress fluctuations that cancels it at equilibrium (from z ~ Boltzmann in M_xz(z) H_z z) is
+    gone: the leftover drift is s(x) = kB T sum_(l, k) (dA_(z_l))_(x, k) A_(z_l, k)(x, 0) / (g dm)_k
+    (M = A (g dm)^-1 A^T; A_x d_(z_l) A_(z_l) vanishes, the noise fields being divergence-free).
+
+    ``constrained``: at steps far above the stiff relaxation times the reset acts as a penalty
+    constraint, the soft noise fields are f_k = A_x P (g dm)^-1/2 e_k (P: the (g dm)-orthogonal
+    projection onto the kernel of A_z), not divergence-free, and the Stratonovich midpoint lacks
+    the drift kB T sum_k f_k div f_k of kB T d_j M_eff,ij (docs/theory.md, finding (i); div by
+    central differences)."""
+
+    def __init__(self, params: Params, grid: Grid = GRID, temperature: float = TEMPERATURE):
+        coef = params.coefficients(grid.n + 1)
+        self.temperature = temperature
         self.stiff = np.arange(grid.n_unknowns) % 6 < N_STIFF
-        self.gi = 1.0 / (midpoint_drags(self.coef) * grid.dm[:, None]).reshape(-1)
-        A0 = self.kinematics(np.zeros(grid.n_unknowns))
-        unit = np.eye(grid.n_unknowns)
-        self.dA = np.array([(self.kinematics(unit[l]) - A0)[~self.stiff] for l in np.flatnonzero(self.stiff)])
+        self.gi = 1.0 / (midpoint_drags(coef) * grid.dm[:, None]).reshape(-1)
+        self.A0 = kinematic_matrix(np.zeros(grid.n_unknowns), coef, grid.dm, grid.dn)
+        self.dA = np.array([kinematic_matrix(e, coef, grid.dm, grid.dn) - self.A0 for e in np.eye(grid.n_unknowns)])
+        self.H = equilibrium_std(coef, grid.dn, 1.0) ** -2  # diag(k dn)
 
     def kinematics(self, y: np.ndarray) -> np.ndarray:
-        return kinematic_matrix(y, self.coef, self.grid.dm, self.grid.dn)
+        """A(y) (6 (N-1), 6 N)."""
+        return self.A0 + np.tensordot(y, self.dA, axes=1)
 
-    def drift(self, y: np.ndarray) -> np.ndarray:
-        """s at the soft part of y (stiff fields taken as 0), over the soft unknowns."""
+    def reset(self, y: np.ndarray) -> np.ndarray:
+        """s (soft unknowns,) at the soft part of y."""
         A = self.kinematics(np.where(self.stiff, 0.0, y))
-        return self.temperature * np.einsum("lik,lk->i", self.dA, A[self.stiff] * self.gi)
+        dA = self.dA[self.stiff][:, ~self.stiff]
+        return self.temperature * np.einsum("lik,lk->i", dA, A[self.stiff] * self.gi)
+
+    def reset_in_step(self, y: np.ndarray, dt: float) -> np.ndarray:
+        """``reset`` as a midpoint step of dt leaves it: z's answer to the noise is damped by
+        R = (I + dt M_zz H_z / 2)^-1 (M_zz at the soft part of y), s_dt = kB T sum (dA_(z_l))_(x, k) (R A_z)_(l k) / (g dm)_k;
+        -> ``reset`` as dt -> 0, -> 0 for stiff fields far from resolved."""
+        A = self.kinematics(np.where(self.stiff, 0.0, y))
+        Az = A[self.stiff]
+        R = np.linalg.inv(np.eye(Az.shape[0]) + 0.5 * dt * ((Az * self.gi) @ Az.T) * self.H[self.stiff][None, :])
+        dA = self.dA[self.stiff][:, ~self.stiff]
+        return self.temperature * np.einsum("lik,lk->i", dA, (R @ Az) * self.gi)
+
+    def fields(self, y: np.ndarray) -> np.ndarray:
+        """f (soft unknowns, 6 N) at y."""
+        A = self.kinematics(y)
+        Az = A[self.stiff]
+        P = np.eye(A.shape[1]) - (self.gi[:, None] * Az.T) @ np.linalg.solve((Az * self.gi) @ Az.T, Az)
+        return A[~self.stiff] @ P * np.sqrt(self.gi)
+
+    def constrained(self, y: np.ndarray, eps: float = 1e-6) -> np.ndarray:
+        """kB T sum_k f_k div f_k (soft unknowns,) at the soft part of y."""
+        x = np.where(self.stiff, 0.0, y)
+        div = np.zeros(self.A0.shape[1])
+        for a, i in enumerate(np.flatnonzero(~self.stiff)):
+            up, down = x.copy(), x.copy()
+            up[i] += eps
+            down[i] -= eps
+            div += (self.fields(up)[a] - self.fields(down)[a]) / (2.0 * eps)
+        return self.temperature * self.fields(x) @ div
 
 
-def reset_drift_removed(t_end: float, dt: float, seed: int) -> dict:
-    """``midpoint-redraw`` with the reset's drift (:class:`ResetDrift`) subtracted (dt s(x0) after
-    each step, explicit), against ``midpoint`` on the same noise: if the bending and strain gaps
-    vanish, the reset's drift is the whole of the redraw's bias at resolved steps."""
-    coef, fix = PARAMS.coefficients(GRID.n + 1), ResetDrift()
+def redraw_with_drift(drift: str, params: Params, t_end: float, dt: float, seed: int, reference: bool) -> dict:
+    """``midpoint-redraw`` plus the explicit drift ``drift`` (:class:`StiffLimitDrift`: ``reset`` or
+    ``reset-in-step`` subtracted, ``constrained`` added, or ``reset-in-step+constrained``; ``none``:
+    the scheme itself) after each step: the
+    moments' biases and, with ``reference``, their gaps to ``midpoint`` on the same noise."""
+    coef, drifts = params.coefficients(GRID.n + 1), StiffLimitDrift(params)
     phi, psi = fast_modes(coef, GRID.dm, GRID.dn, dt)
     scale = equilibrium_std(coef, GRID.dn, TEMPERATURE)
     std = velocity_noise_std(coef, GRID.dm, TEMPERATURE, dt)
-    y0 = boltzmann_states(1, seed)[0]
+    y0 = boltzmann_states(1, seed, params)[0]
     n_steps, nz = round(t_end / dt), 6 * GRID.n
-    reference = brownian(PARAMS, t_end, dt, TEMPERATURE, seed, GRID, n_out=n_steps, y0=y0, scheme="midpoint").states[1:]
     W = np.random.Generator(np.random.PCG64(seed)).standard_normal((n_steps, nz + GRID.n_unknowns))  # brownian's stream
     Z, S = np.ascontiguousarray(W[:, :nz]).reshape(n_steps, GRID.n, 6), np.ascontiguousarray(W[:, nz:])
     y, ws, pose, energy = y0.copy(), workspace(GRID.n), np.vstack([np.eye(3), np.zeros((1, 3))]), np.empty((1, 4))
     states = np.empty((n_steps, GRID.n_unknowns))
+    terms = {"none": (), "reset": (("reset", -1.0),), "reset-in-step": (("reset_in_step", -1.0),),
+             "constrained": (("constrained", 1.0),), "reset-in-step+constrained": (("reset_in_step", -1.0), ("constrained", 1.0))}[drift]  # fmt: skip
+
+    def total(y: np.ndarray) -> np.ndarray | float:
+        return sum((sign * (getattr(drifts, name)(y, dt) if name == "reset_in_step" else getattr(drifts, name)(y)) for name, sign in terms), 0.0)
+
     for k in range(n_steps):
-        s = fix.drift(y)
+        s = total(y)
         if run_steps(y, Z[k : k + 1], S[k : k + 1], std, scale, coef, GRID.dm, GRID.dn, dt, 0.5, 0.0, ws, energy, pose,
                      True, phi, psi, TEMPERATURE) < 0:  # fmt: skip
             raise RuntimeError(f"Newton failed at step {k}")
-        y[~fix.stiff] -= dt * s
+        y[~drifts.stiff] += dt * s
         states[k] = y
-    mine, theirs = moments(states), moments(reference)
-    return {"variant": "reset-drift-removed", "dt": dt, "t_end": t_end, "seed": seed, "n_fast": int(phi.shape[1]),
-            **{f"{name}_gap": [round(v, 5) for v in block_mean(mine[name] - theirs[name])] for name in ("strain", "bending")},
-            **{f"{name}_bias": [round(v - 1.0 if i == 0 else v, 5) for i, v in enumerate(block_mean(mine[name]))] for name in ("strain", "bending")}}  # fmt: skip
+    mine = moments(states, params)
+    out = {"variant": f"midpoint-redraw, drift {drift}", "params": {f: getattr(params, f) for f in ("kT_par", "kT_perp", "kR_par", "gR")},
+           "dt": dt, "t_end": t_end, "seed": seed, "n_fast": int(phi.shape[1])}  # fmt: skip
+    for name in ("bending", "summed_curvature"):
+        mean, error = block_mean(mine[name])
+        out[f"{name}_bias"] = [round(mean - 1.0, 5), round(error, 5)]
+    if reference:
+        theirs = moments(brownian(params, t_end, dt, TEMPERATURE, seed, GRID, n_out=n_steps, y0=y0, scheme="midpoint").states[1:], params)
+        out["bending_gap"] = [round(v, 5) for v in block_mean(mine["bending"] - theirs["bending"])]
+    return out
 
 
 def main() -> None:
@@ -224,8 +280,10 @@ def main() -> None:
     args = parser.parse_args()
     out = Path(__file__).parent / "results" / "thermal_weak_order.json"
     if args.diagnosis:
-        rows = [fast_modes_only(2.0, 2e-4, args.seeds[0]), reset_drift_removed(2.0, 1e-4, args.seeds[0]),
-                reset_drift_removed(1.0, 2.5e-5, args.seeds[0])]  # fmt: skip
+        seed = args.seeds[0]
+        rows = [fast_modes_only(2.0, 2e-4, seed), redraw_with_drift("reset", PARAMS, 2.0, 1e-4, seed, True),
+                redraw_with_drift("reset", PARAMS, 1.0, 2.5e-5, seed, True)]  # fmt: skip
+        rows += [redraw_with_drift(drift, STIFFER, 2.0, 1e-4, seed, False) for drift in ("none", "constrained")]
         for row in rows:
             print(json.dumps(row), flush=True)
         stored = json.loads(out.read_text()) | {"diagnosis": rows}

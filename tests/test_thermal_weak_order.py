@@ -109,7 +109,8 @@ def test_midpoint_converges_and_midpoint_redraw_does_not():
     "midpoint-redraw" is 7% low at 2.5e-5, where it redraws no bending mode (all resolved; only the
     stiff fields are reset to 0 before each step and redrawn after it), and lower there than at 2e-4
     (6 bending modes redrawn): it converges to another measure (docs/theory.md). Measured (2 T):
-    midpoint -0.1 +- 1%; redraw -4.9, -6.3, -6.9, -7.1% (+- 0.6%), change 2e-4 -> 2.5e-5 +2.2 +- 0.5%."""
+    midpoint -0.1 +- 1%; redraw -4.9, -6.3, -6.9, -7.1% (+- 0.6%), change 2e-4 -> 2.5e-5 +2.2 +- 0.5%.
+    The redraw's half pins the documented defect: a fix turns it around."""
     y0 = _boltzmann_state(1)
     mid = refinement_levels(PARAMS, 1.0, 2e-4, 4, TEMPERATURE, 1, GRID, y0, "midpoint")
     red = refinement_levels(PARAMS, 1.0, 2e-4, 4, TEMPERATURE, 1, GRID, y0, "midpoint-redraw")
