@@ -43,6 +43,8 @@ import numpy as np
 from shapeflow.analysis.thermal import (
     end_to_end_distance,
     field_energy_ratios,
+    persistence_length,
+    tangent_correlation,
     weak_order_fit,
 )
 from shapeflow.model.grid import Grid
@@ -230,21 +232,21 @@ class StiffLimitDrift:
         return self.temperature * self.fields(x) @ div
 
 
-def redraw_with_drift(drift: str, params: Params, t_end: float, dt: float, seed: int, reference: bool) -> dict:
+def redraw_with_drift(drift: str, params: Params, t_end: float, dt: float, seed: int, reference: bool, grid: Grid = GRID) -> dict:
     """``midpoint-redraw`` plus the explicit drift ``drift`` (:class:`StiffLimitDrift`: ``reset`` or
     ``reset-in-step`` subtracted, ``constrained`` added, or ``reset-in-step+constrained``; ``none``:
     the scheme itself) after each step: the
     moments' biases and, with ``reference``, their gaps to ``midpoint`` on the same noise."""
-    coef, drifts = params.coefficients(GRID.n + 1), StiffLimitDrift(params)
-    phi, psi = fast_modes(coef, GRID.dm, GRID.dn, dt)
-    scale = equilibrium_std(coef, GRID.dn, TEMPERATURE)
-    std = velocity_noise_std(coef, GRID.dm, TEMPERATURE, dt)
-    y0 = boltzmann_states(1, seed, params)[0]
-    n_steps, nz = round(t_end / dt), 6 * GRID.n
-    W = np.random.Generator(np.random.PCG64(seed)).standard_normal((n_steps, nz + GRID.n_unknowns))  # brownian's stream
-    Z, S = np.ascontiguousarray(W[:, :nz]).reshape(n_steps, GRID.n, 6), np.ascontiguousarray(W[:, nz:])
-    y, ws, pose, energy = y0.copy(), workspace(GRID.n), np.vstack([np.eye(3), np.zeros((1, 3))]), np.empty((1, 4))
-    states = np.empty((n_steps, GRID.n_unknowns))
+    coef, drifts = params.coefficients(grid.n + 1), StiffLimitDrift(params, grid)
+    phi, psi = fast_modes(coef, grid.dm, grid.dn, dt)
+    scale = equilibrium_std(coef, grid.dn, TEMPERATURE)
+    std = velocity_noise_std(coef, grid.dm, TEMPERATURE, dt)
+    y0 = boltzmann_states(1, seed, params, grid)[0]
+    n_steps, nz = round(t_end / dt), 6 * grid.n
+    W = np.random.Generator(np.random.PCG64(seed)).standard_normal((n_steps, nz + grid.n_unknowns))  # brownian's stream
+    Z, S = np.ascontiguousarray(W[:, :nz]).reshape(n_steps, grid.n, 6), np.ascontiguousarray(W[:, nz:])
+    y, ws, pose, energy = y0.copy(), workspace(grid.n), np.vstack([np.eye(3), np.zeros((1, 3))]), np.empty((1, 4))
+    states = np.empty((n_steps, grid.n_unknowns))
     terms = {"none": (), "reset": (("reset", -1.0),), "reset-in-step": (("reset_in_step", -1.0),),
              "constrained": (("constrained", 1.0),), "reset-in-step+constrained": (("reset_in_step", -1.0), ("constrained", 1.0))}[drift]  # fmt: skip
 
@@ -253,19 +255,20 @@ def redraw_with_drift(drift: str, params: Params, t_end: float, dt: float, seed:
 
     for k in range(n_steps):
         s = total(y)
-        if run_steps(y, Z[k : k + 1], S[k : k + 1], std, scale, coef, GRID.dm, GRID.dn, dt, 0.5, 0.0, ws, energy, pose,
+        if run_steps(y, Z[k : k + 1], S[k : k + 1], std, scale, coef, grid.dm, grid.dn, dt, 0.5, 0.0, ws, energy, pose,
                      True, phi, psi, TEMPERATURE) < 0:  # fmt: skip
             raise RuntimeError(f"Newton failed at step {k}")
         y[~drifts.stiff] += dt * s
         states[k] = y
-    mine = moments(states, params)
+    mine = moments(states, params, grid)
     out = {"variant": f"midpoint-redraw, drift {drift}", "params": {f: getattr(params, f) for f in ("kT_par", "kT_perp", "kR_par", "gR")},
-           "dt": dt, "t_end": t_end, "seed": seed, "n_fast": int(phi.shape[1])}  # fmt: skip
+           "n": grid.n, "dt": dt, "t_end": t_end, "seed": seed, "n_fast": int(phi.shape[1]),
+           "l_p_ratio": round(persistence_length(tangent_correlation(states[len(states) // 5 :: 10], grid, grid.n // 2), grid.dm[0]) * TEMPERATURE / params.kR_perp, 4)}  # fmt: skip
     for name in ("bending", "summed_curvature"):
         mean, error = block_mean(mine[name])
         out[f"{name}_bias"] = [round(mean - 1.0, 5), round(error, 5)]
     if reference:
-        theirs = moments(brownian(params, t_end, dt, TEMPERATURE, seed, GRID, n_out=n_steps, y0=y0, scheme="midpoint").states[1:], params)
+        theirs = moments(brownian(params, t_end, dt, TEMPERATURE, seed, grid, n_out=n_steps, y0=y0, scheme="midpoint").states[1:], params, grid)
         out["bending_gap"] = [round(v, 5) for v in block_mean(mine["bending"] - theirs["bending"])]
     return out
 
@@ -276,14 +279,18 @@ def main() -> None:
     parser.add_argument("--t-end", type=float, default=2.0, help="length of each level's run [T]")
     parser.add_argument("--seeds", type=int, nargs="+", default=[1])
     parser.add_argument("--reference-draws", type=int, default=400_000)
-    parser.add_argument("--diagnosis", action="store_true", help="only the midpoint-redraw variants (first seed)")
+    parser.add_argument("--diagnosis", action="store_true", help="only the midpoint-redraw variants (first seed; ~30 min)")
     args = parser.parse_args()
     out = Path(__file__).parent / "results" / "thermal_weak_order.json"
     if args.diagnosis:
         seed = args.seeds[0]
-        rows = [fast_modes_only(2.0, 2e-4, seed), redraw_with_drift("reset", PARAMS, 2.0, 1e-4, seed, True),
-                redraw_with_drift("reset", PARAMS, 1.0, 2.5e-5, seed, True)]  # fmt: skip
-        rows += [redraw_with_drift(drift, STIFFER, 2.0, 1e-4, seed, False) for drift in ("none", "constrained")]
+        rows = [fast_modes_only(2.0, 2e-4, seed)]
+        rows += [redraw_with_drift(drift, PARAMS, t_end, dt, seed, True)
+                 for drift, t_end, dt in (("reset", 2.0, 1e-4), ("reset", 1.0, 2.5e-5), ("reset-in-step", 2.0, 1e-4))]  # fmt: skip
+        rows += [redraw_with_drift(drift, STIFFER, 2.0, 1e-4, seed, False)
+                 for drift in ("none", "reset-in-step", "constrained", "reset-in-step+constrained")]  # fmt: skip
+        rows += [redraw_with_drift(drift, Params(), t_end, 1e-4, seed, False, Grid(10))
+                 for drift, t_end in (("none", 4.0), ("reset-in-step", 4.0), ("none", 1.0), ("constrained", 1.0))]  # fmt: skip
         for row in rows:
             print(json.dumps(row), flush=True)
         stored = json.loads(out.read_text()) | {"diagnosis": rows}
