@@ -270,7 +270,7 @@ def weak_order_fit(dt: np.ndarray, change: np.ndarray, error: np.ndarray) -> tup
     Returns (p, its standard error, C). Needs n >= 2 changes of one sign."""
     dt, change, error = (np.asarray(a, dtype=float) for a in (dt, change, error))
     if dt.size < 2 or not (np.all(change > 0) or np.all(change < 0)):
-        raise ParameterError(f"changes {change} must be >= 2 and of one sign for a power law")
+        raise ParameterError(f"change={change.tolist()}: a power law needs >= 2 changes, all of one sign")
     w = (np.abs(change) / error) ** 2  # 1 / var(log |change|)
     x, yl = np.log(dt), np.log(np.abs(change))
     xm, ym = np.sum(w * x) / w.sum(), np.sum(w * yl) / w.sum()

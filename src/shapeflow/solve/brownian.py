@@ -232,8 +232,10 @@ def refinement_levels(
     6 (N-1)) after each step of dt_max. A failed Newton step raises :class:`BrownianFailure` (no
     halving: it would break the coupling)."""
     check_thermal(temperature, seed, dt_max, scheme)
-    if temperature == 0.0 or isinstance(levels, bool) or not isinstance(levels, int) or levels < 1:
-        raise ParameterError(f"temperature={temperature} must be > 0 and levels={levels!r} an integer >= 1")
+    if temperature == 0.0:
+        raise ParameterError("temperature=0 is the deterministic model: refinement levels need temperature > 0")
+    if isinstance(levels, bool) or not isinstance(levels, int) or levels < 1:
+        raise ParameterError(f"levels={levels!r} must be an integer >= 1")
     grid = Grid() if grid is None else grid
     coef = params.coefficients(grid.n + 1)
     scale = equilibrium_std(coef, grid.dn, temperature)
