@@ -234,7 +234,8 @@ class StiffLimitDrift:
 
 def redraw_with_drift(drift: str, params: Params, t_end: float, dt: float, seed: int, reference: bool, grid: Grid = GRID) -> dict:
     """``midpoint-redraw`` plus the explicit drift ``drift`` (:class:`StiffLimitDrift`: ``reset`` or
-    ``reset-in-step`` subtracted, ``constrained`` added, or ``reset-in-step+constrained``; ``none``:
+    ``reset-in-step`` subtracted, ``constrained`` added, or ``reset-in-step+constrained``;
+    ``constrained-resolved``: the constrained drift without its fast-mode components; ``none``:
     the scheme itself) after each step: the
     moments' biases and, with ``reference``, their gaps to ``midpoint`` on the same noise."""
     coef, drifts = params.coefficients(grid.n + 1), StiffLimitDrift(params, grid)
@@ -248,10 +249,13 @@ def redraw_with_drift(drift: str, params: Params, t_end: float, dt: float, seed:
     y, ws, pose, energy = y0.copy(), workspace(grid.n), np.vstack([np.eye(3), np.zeros((1, 3))]), np.empty((1, 4))
     states = np.empty((n_steps, grid.n_unknowns))
     terms = {"none": (), "reset": (("reset", -1.0),), "reset-in-step": (("reset_in_step", -1.0),),
-             "constrained": (("constrained", 1.0),), "reset-in-step+constrained": (("reset_in_step", -1.0), ("constrained", 1.0))}[drift]  # fmt: skip
+             "constrained": (("constrained", 1.0),), "reset-in-step+constrained": (("reset_in_step", -1.0), ("constrained", 1.0)),
+             "constrained-resolved": (("constrained", 1.0),)}[drift]  # fmt: skip
+    resolved_only = drift == "constrained-resolved"
 
     def total(y: np.ndarray) -> np.ndarray | float:
-        return sum((sign * (getattr(drifts, name)(y, dt) if name == "reset_in_step" else getattr(drifts, name)(y)) for name, sign in terms), 0.0)
+        d = sum((sign * (getattr(drifts, name)(y, dt) if name == "reset_in_step" else getattr(drifts, name)(y)) for name, sign in terms), 0.0)
+        return d - phi @ (psi.T @ d) if resolved_only else d  # no drift on the redrawn fast amplitudes psi^T x
 
     for k in range(n_steps):
         s = total(y)
@@ -287,10 +291,12 @@ def main() -> None:
         rows = [fast_modes_only(2.0, 2e-4, seed)]
         rows += [redraw_with_drift(drift, PARAMS, t_end, dt, seed, True)
                  for drift, t_end, dt in (("reset", 2.0, 1e-4), ("reset", 1.0, 2.5e-5), ("reset-in-step", 2.0, 1e-4))]  # fmt: skip
+        rows += [redraw_with_drift(drift, PARAMS, 2.0, 1e-4, seed + 1, True) for drift in ("reset-in-step", "none")]
         rows += [redraw_with_drift(drift, STIFFER, 2.0, 1e-4, seed, False)
                  for drift in ("none", "reset-in-step", "constrained", "reset-in-step+constrained")]  # fmt: skip
         rows += [redraw_with_drift(drift, Params(), t_end, 1e-4, seed, False, Grid(10))
-                 for drift, t_end in (("none", 4.0), ("reset-in-step", 4.0), ("none", 1.0), ("constrained", 1.0))]  # fmt: skip
+                 for drift, t_end in (("none", 4.0), ("reset-in-step", 4.0), ("none", 1.0), ("constrained", 1.0),
+                                      ("constrained-resolved", 1.0))]  # fmt: skip
         for row in rows:
             print(json.dumps(row), flush=True)
         stored = json.loads(out.read_text()) | {"diagnosis": rows}
