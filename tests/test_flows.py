@@ -16,7 +16,7 @@ from scipy.spatial.transform import Rotation
 import shapeflow as sf
 from shapeflow.analysis.reconstruct import reconstruct_dataset
 from shapeflow.io.runfile import load, params_of
-from shapeflow.model import dynamics, fields
+from shapeflow.model import dynamics, fields, sbt
 from shapeflow.model.ends import Layout, end_table
 from shapeflow.model.grid import Grid
 from shapeflow.model.initial import pack
@@ -234,6 +234,49 @@ def test_buckling_threshold_converges_and_matches_the_local_sbt_literature():
     assert stability_flows.buckling_threshold(1.0) < values[1]  # more axial drag, more compression
     free = -stability_flows.curvature_spectrum(0.0)[:2].real  # free-free beam: cosh b cos b = 1
     np.testing.assert_allclose(free, np.array([4.7300407449, 7.8532046241]) ** 4, rtol=1e-6)
+
+
+def test_displacement_operator_with_local_drag_converges_to_the_tau_threshold_at_second_order():
+    """The grid discretisation of the displacement form (any drag law) with resistive-force drag
+    (g_par = g_perp / 2) against the Chebyshev tau threshold of the curvature form (converged to
+    1e-6): the error falls 4 times per halving of the spacing (measured 4.005, 4.001)."""
+    exact = stability_flows.buckling_threshold(0.5)
+    mobility = stability_flows.local_mobility(0.5)
+    errors = [exact - stability_flows.displacement_threshold(stability_flows.displacement_operator(mobility, n)) for n in (25, 50, 100)]
+    assert errors[0] > errors[1] > errors[2] > 0.0
+    np.testing.assert_allclose(np.array(errors[:-1]) / errors[1:], 4.0, rtol=0.05)
+
+
+def test_sbt_displacement_operator_keeps_the_rigid_motions_and_matches_the_full_sbt_model():
+    """SBT drag (spheroid, aspect 0.01), N = 100. The mobility's change with the shape is right only
+    if the rigid motions stay exact eigenvectors: translation across the axis grows at E, a rotation
+    at 2E (a line without rotational drag: B = 1). At eta = 0 the shape rates are the SBT rod's
+    bending relaxation, an independent route to which is the full six-field SBT model's exact
+    Jacobian about the straight rod in its stiff limit (kT = 1e6, gR = 1e-8; with the paper's 1e4 the
+    shear compliance shifts mode 3 by 1%): the first three agree to 0.6% (measured 0.11, 0.23, 0.40%,
+    the displacement grid's error: 0.05, 0.12, 0.20% at N = 200)."""
+    op = stability_flows.displacement_operator(stability_flows.sbt_mobility(0.01, "spheroid"), 100)
+    eta = 100.0
+    L = op.L0 + eta * op.L1
+    np.testing.assert_allclose(L @ np.ones_like(op.s), eta, atol=1e-6 * eta)
+    np.testing.assert_allclose(L @ op.s, 2.0 * eta * op.s, atol=1e-6 * eta)
+    shape = stability_flows.displacement_spectrum(op, 0.0)[:3].real
+    params = Params(hydro="sbt", aspect=0.01, radius_profile="spheroid", gR=1e-8, kT_par=1e6, kT_perp=1e6)
+    full = np.sort(np.linalg.eigvals(sbt.jacobian_dense(params, Grid(100))).real)[::-1][:6:2]  # bending pairs
+    np.testing.assert_allclose(shape, full, rtol=6e-3)
+
+
+def test_sbt_buckling_threshold_tends_to_resistive_force_theory_as_one_over_c():
+    """Slender limit: as the aspect ratio falls, SBT's nonlocal part is O(1/c) against its local
+    term, c = ln(1/aspect^2), and the threshold rises towards the resistive-force (g_par = g_perp/2)
+    one, the gap falling as 1/c: fitted slope of log gap against log c -0.93 (N = 50, aspect 1e-2,
+    1e-4, 1e-9; the O(1/c^2) corrections keep it off -1 at c = 9-41)."""
+    local = stability_flows.displacement_threshold(stability_flows.displacement_operator(stability_flows.local_mobility(0.5), 50))
+    aspects = np.array([1e-2, 1e-4, 1e-9])
+    eta_c = np.array([stability_flows.sbt_buckling_threshold(a, "spheroid", n=50) for a in aspects])
+    assert np.all(np.diff(eta_c) > 0) and eta_c[-1] < local
+    slope = np.polyfit(np.log(-2.0 * np.log(aspects)), np.log(local - eta_c), 1)[0]
+    assert -1.1 < slope < -0.85
 
 
 def test_full_model_spectrum_and_simulations_at_the_threshold():

@@ -114,11 +114,17 @@ def discretise(r: np.ndarray, radius: Radius) -> Discretisation:
     length = s[-1]
     bounds = np.concatenate([[0.0], 0.5 * (s[1:] + s[:-1]), [length]])
     w = np.diff(bounds)
-    t = np.gradient(r, s, axis=0, edge_order=2)
-    t /= np.linalg.norm(t, axis=1)[:, None]
+    t = tangents(r, s)
     delta = rpy_width(radius, length, float(h.max()))
     c_i, c_tt = local_correction(s, w, bounds, radius, delta)
     return Discretisation(s=s, w=w, t=t, delta=delta, c_i=c_i, c_tt=c_tt)
+
+
+def tangents(r: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Unit tangents (M+1, 3) of the polygon r (M+1, 3) at its nodes of arc length s (M+1,):
+    second-order differences, one-sided at the ends."""
+    t = np.gradient(r, s, axis=0, edge_order=2)
+    return t / np.linalg.norm(t, axis=1)[:, None]
 
 
 def rpy_width(radius: Radius, length: float, spacing: float) -> float:

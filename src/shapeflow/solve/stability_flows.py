@@ -24,15 +24,20 @@ the shape (the node blocks).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import NamedTuple
+
 import numpy as np
 import scipy.linalg
 import scipy.optimize
 from numpy.polynomial import chebyshev as cheb
 
+from shapeflow.model import hydro
 from shapeflow.model.dynamics import evaluate, jacobian_dense, rhs_into
 from shapeflow.model.ends import Layout, end_table
 from shapeflow.model.grid import Grid
 from shapeflow.model.params import ParameterError, Params
+from shapeflow.model.sbt import log_coefficient
 
 DEFAULT_SIZE = 24  #: Chebyshev degree of the tau method
 #: Axis factor a of the transverse displacement: along the stretching axis (in the plane of the
@@ -89,11 +94,128 @@ def leading_growth(eta: float, drag_ratio: float = 1.0, axis: str = "in-plane", 
 def buckling_threshold(drag_ratio: float = 1.0, axis: str = "in-plane", size: int = DEFAULT_SIZE, eta_max: float = 2000.0) -> float:
     """The smallest eta = g_perp E L^4 / kR_perp at which the leading shape eigenvalue crosses zero
     (bracketed on a grid of steps of 5, then Brent)."""
+    return _first_crossing(lambda e: leading_growth(e, drag_ratio, axis, size), eta_max)
+
+
+def _first_crossing(growth: Callable[[float], float], eta_max: float) -> float:
+    """The smallest eta in (0, eta_max] at which growth(eta) turns positive (steps of 5, then Brent)."""
     grid = np.arange(5.0, eta_max + 5.0, 5.0)
     for lo, hi in zip(grid[:-1], grid[1:]):
-        if leading_growth(hi, drag_ratio, axis, size) > 0.0:
-            return float(scipy.optimize.brentq(lambda e: leading_growth(e, drag_ratio, axis, size), lo, hi, xtol=1e-12))
+        if growth(hi) > 0.0:
+            return float(scipy.optimize.brentq(growth, lo, hi, xtol=1e-12))
     raise ParameterError(f"no buckling below eta = {eta_max}")
+
+
+# ----------------------------------------------------------------------------
+# Any drag law, nonlocal included: the displacement operator on a grid
+# ----------------------------------------------------------------------------
+
+#: A drag law of the straight rod: centreline (n+1, 3) -> mobility (3(n+1), 3(n+1)), node force
+#: densities on the fluid to node velocities relative to the flow, in units g_perp = 1.
+Mobility = Callable[[np.ndarray], np.ndarray]
+
+
+def local_mobility(drag_ratio: float) -> Mobility:
+    """Resistive-force theory, (I - t t) / g_perp + t t / g_par node by node, g_par = drag_ratio g_perp."""
+    if not (np.isfinite(drag_ratio) and drag_ratio > 0):
+        raise ParameterError(f"drag_ratio={drag_ratio}: must be finite and > 0")
+
+    def mobility(r: np.ndarray) -> np.ndarray:
+        t = hydro.tangents(r, np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(r, axis=0), axis=1))]))
+        n = t.shape[0]
+        M = np.zeros((n, 3, n, 3))
+        M[np.arange(n), :, np.arange(n), :] = np.eye(3) + (1.0 / drag_ratio - 1.0) * t[:, :, None] * t[:, None, :]
+        return M.reshape(3 * n, 3 * n)
+
+    return mobility
+
+
+def sbt_mobility(aspect: float, profile: str = "uniform") -> Mobility:
+    """Slender-body theory (:func:`shapeflow.model.hydro.mobility`) with the viscosity of the runs'
+    convention 8 pi mu = g_perp (c + 1), c = ln(1/aspect^2) (:mod:`shapeflow.model.sbt`)."""
+    radius = hydro.Radius(profile, aspect)
+    mu = (log_coefficient(aspect) + 1.0) / (8.0 * np.pi)
+    return lambda r: hydro.mobility(r, radius, mu)
+
+
+class DisplacementOperator(NamedTuple):
+    """dX/dt = (L0 + eta L1) X for the transverse displacement X (n+1,) on the nodes s (n+1,) of the
+    rod along the compressional axis, in units L = kR_perp = g_perp = 1 (so E = eta)."""
+
+    s: np.ndarray
+    L0: np.ndarray
+    L1: np.ndarray
+
+
+def _transverse_force(X: np.ndarray, tension: np.ndarray, h: float, w: np.ndarray) -> np.ndarray:
+    """The linearised transverse force density on the fluid, (T X')' - X'''', on the nodes (n+1,):
+    moments X'' on the nodes (0 at the free ends), shear forces T X' - X''' on the midpoints (0
+    beyond the ends), their differences over the nodes' cells w (second order, conservative)."""
+    m = np.zeros_like(X)
+    m[1:-1] = (X[2:] - 2.0 * X[1:-1] + X[:-2]) / h**2
+    F = np.zeros(X.size + 1)
+    F[1:-1] = tension * np.diff(X) / h - np.diff(m) / h
+    return np.diff(F) / w
+
+
+def displacement_operator(mobility: Mobility, n: int = 100, axis: str = "in-plane", step: float = 1e-6) -> DisplacementOperator:
+    """The linearisation about the straight rod along y in u_inf = E (x, -y, 0), for any drag law.
+
+    The rod does not move; its force density on the fluid f = T' e_y solves M f = E s e_y (the
+    tension T on the midpoints, 0 at the ends). A displacement X along the axis (x in-plane, z out
+    of it) moves the nodes relative to the flow by M df + (dM) f: the transverse force density df of
+    :func:`_transverse_force`, and the mobility's change with the shape (central differences of
+    ``mobility`` in the node positions, ``step``) acting on f, which for a local drag is the
+    anisotropy term (1/g_par - 1/g_perp) T' X'. So dX/dt = a E X + [M df + (dM) f]_axis (a = 1
+    in-plane, 0 out of it): the bending part L0, and L1, linear in E through T and f.
+    """
+    if axis not in AXES:
+        raise ParameterError(f"axis {axis!r}; allowed: {', '.join(AXES)}")
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 8 <= n <= 1000:
+        raise ParameterError(f"n={n!r}: the number of grid intervals must be an integer in [8, 1000]")
+    s = np.linspace(-0.5, 0.5, n + 1)
+    h = s[1] - s[0]
+    w = np.full(n + 1, h)
+    w[[0, -1]] = 0.5 * h
+    r = np.zeros((n + 1, 3))
+    r[:, 1] = s
+    M = mobility(r)
+    k = 0 if axis == "in-plane" else 2
+    along, across = slice(1, None, 3), slice(k, None, 3)
+    f = np.linalg.solve(M[along, along], s)  # at E = 1
+    tension = np.cumsum(w * f)[:-1]
+    base = np.zeros(3 * (n + 1))
+    base[along] = f
+    eye = np.eye(n + 1)
+    L0 = M[across, across] @ np.column_stack([_transverse_force(e, 0.0 * tension, h, w) for e in eye])
+    L1 = M[across, across] @ np.column_stack([_transverse_force(e, tension, h, w) for e in eye]) - L0
+    L1 += AXES[axis] * eye
+    for j in range(n + 1):
+        up, down = r.copy(), r.copy()
+        up[j, k] += step
+        down[j, k] -= step
+        L1[:, j] += ((mobility(up) - mobility(down)) @ base)[across] / (2.0 * step)
+    return DisplacementOperator(s, L0, L1)
+
+
+def displacement_spectrum(op: DisplacementOperator, eta: float) -> np.ndarray:
+    """Shape eigenvalues [kR_perp / (g_perp L^4)] of ``op`` at eta, largest real part first: the two
+    rigid motions (X = 1, translation; X = s, rotation; exact eigenvectors) are removed."""
+    L = op.L0 + eta * op.L1
+    zeta = np.linalg.eigvals(L)
+    for v in (np.ones_like(op.s), op.s):
+        zeta = np.delete(zeta, np.argmin(np.abs(zeta - v @ L @ v / (v @ v))))
+    return zeta[np.argsort(-zeta.real)]
+
+
+def displacement_threshold(op: DisplacementOperator, eta_max: float = 2000.0) -> float:
+    """The buckling threshold eta_c of ``op`` (as :func:`buckling_threshold`)."""
+    return _first_crossing(lambda e: float(displacement_spectrum(op, e)[0].real), eta_max)
+
+
+def sbt_buckling_threshold(aspect: float, profile: str = "uniform", axis: str = "in-plane", n: int = 100) -> float:
+    """eta_c = g_perp E L^4 / kR_perp with slender-body theory as the drag law (g_perp = 8 pi mu / (c + 1))."""
+    return displacement_threshold(displacement_operator(sbt_mobility(aspect, profile), n, axis))
 
 
 def compressed_rod(params: Params, grid: Grid) -> np.ndarray:
