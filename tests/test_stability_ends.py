@@ -178,9 +178,13 @@ def test_free_free_follower_threshold_by_collocation(drag_ratio):
 
 
 def test_collocation_agrees_with_the_tau_spectrum_with_p_and_tension():
+    """The tau spectrum is converged to round-off at size 40 (1e-14 from sizes 32 to 56); the
+    collocation of the fourth-order operator loses accuracy to round-off as n grows (leading pair of
+    the first case off by 2e-9, 2e-8, 2e-7, 7e-7 at n = 32, 40, 48, 56, the last digits depending on
+    the LAPACK build), so it is compared at n = 32."""
     for params in (CLAMPED.replace(tip_force=20.0, p=-8.0, beta=1.5, alpha=4.0), Params(right="hinged", p=6.0)):
         tau = stability_ends.spectrum_ends(params)[:4]
-        assert tau == pytest.approx(collocation_spectrum(params)[:4], rel=1e-8)
+        assert tau == pytest.approx(collocation_spectrum(params, 32)[:4], rel=1e-8)
 
 
 # ----------------------------------------------------------------------------

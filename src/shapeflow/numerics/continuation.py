@@ -271,7 +271,10 @@ class _Arclength:
 
     def correct(self, start: Point, h: float, max_iter: int) -> tuple[np.ndarray, float, int]:
         """Corrector from the predictor start + h (tangent), on the hyperplane normal to the tangent."""
-        xp, pp, tx, tp = start.x + h * start.tx, start.p + h * start.tp, start.tx, start.tp
+        return self._correct_on(start.x + h * start.tx, start.p + h * start.tp, start.tx, start.tp, max_iter)
+
+    def _correct_on(self, xp: np.ndarray, pp: float, tx: np.ndarray, tp: float, max_iter: int) -> tuple[np.ndarray, float, int]:
+        """Newton from the predictor (xp, pp) on the hyperplane through it normal to (tx, tp)."""
 
         def residual(z: np.ndarray) -> np.ndarray:
             x, p = z[:-1], z[-1]
@@ -290,12 +293,17 @@ class _Arclength:
 
     def fold_location(self, a: Point, b: Point) -> float:
         """The parameter where t_p = 0 between two points with tangents of opposite t_p: brentq on
-        t_p(sigma) of the corrected point at arclength step sigma from ``a``."""
-        d = math.sqrt(self.dot(b.x - a.x, b.p - a.p, b.x - a.x, b.p - a.p))
+        t_p(sigma) of the point of the branch on the hyperplane normal to the chord from ``a`` to
+        ``b`` at distance sigma along it (both ends are the points themselves, so that every
+        corrector starts between two converged points, not on a's tangent, which near a fold can
+        leave the branch's basin of convergence)."""
+        cx, cp = b.x - a.x, b.p - a.p
+        d = math.sqrt(self.dot(cx, cp, cx, cp))
+        cx, cp = cx / d, cp / d
         found: dict[str, float] = {}
 
         def tp_at(sigma: float) -> float:
-            x, p, _ = self.correct(a, sigma, MAX_ITER)
+            x, p, _ = self._correct_on(a.x + sigma * cx, a.p + sigma * cp, cx, cp, MAX_ITER)
             found["p"] = p
             return self.tangent(x, p, (a.tx, a.tp))[1]
 
