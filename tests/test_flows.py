@@ -266,6 +266,20 @@ def test_sbt_displacement_operator_keeps_the_rigid_motions_and_matches_the_full_
     np.testing.assert_allclose(shape, full, rtol=6e-3)
 
 
+def test_full_sbt_model_buckles_at_the_slender_body_threshold():
+    """Independent route for the SBT threshold: the full six-field model with SBT drag in the flow
+    (base frame in the state, exact complex-step Jacobian about the compressed straight rod;
+    spheroid, aspect 0.01, N = 50). Its leading shape eigenvalue crosses zero at the displacement
+    operator's eta_c = 110.408 (N = 200) to the model's stiffness and rotational-drag corrections:
+    -0.31 there against +-35 at 0.9 and 1.1 eta_c (so the full model's threshold is 0.1% higher),
+    and at 1.1 eta_c it is the displacement operator's growth (N = 100) to 1.8% (tolerance 4%)."""
+    eta_c = 110.408
+    growth = {f: stability_flows.full_model_growth(Params(hydro="sbt", aspect=0.01, radius_profile="spheroid", flow=_flow(EXTENSION, f * eta_c)), Grid(50))[0] for f in (0.9, 1.0, 1.1)}
+    assert growth[0.9] < 0.0 < growth[1.1] and abs(growth[1.0]) < 0.02 * growth[1.1]
+    op = stability_flows.displacement_operator(stability_flows.sbt_mobility(0.01, "spheroid"), 100)
+    assert growth[1.1] == pytest.approx(stability_flows.displacement_spectrum(op, 1.1 * eta_c)[0].real, rel=0.04)
+
+
 def test_sbt_buckling_threshold_tends_to_resistive_force_theory_as_one_over_c():
     """Slender limit: as the aspect ratio falls, SBT's nonlocal part is O(1/c) against its local
     term, c = ln(1/aspect^2), and the threshold rises towards the resistive-force (g_par = g_perp/2)

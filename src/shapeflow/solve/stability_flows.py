@@ -32,12 +32,10 @@ import scipy.linalg
 import scipy.optimize
 from numpy.polynomial import chebyshev as cheb
 
-from shapeflow.model import hydro
-from shapeflow.model.dynamics import evaluate, jacobian_dense, rhs_into
+from shapeflow.model import dynamics, hydro, sbt
 from shapeflow.model.ends import Layout, end_table
 from shapeflow.model.grid import Grid
 from shapeflow.model.params import ParameterError, Params
-from shapeflow.model.sbt import log_coefficient
 
 DEFAULT_SIZE = 24  #: Chebyshev degree of the tau method
 #: Axis factor a of the transverse displacement: along the stretching axis (in the plane of the
@@ -134,7 +132,7 @@ def sbt_mobility(aspect: float, profile: str = "uniform") -> Mobility:
     """Slender-body theory (:func:`shapeflow.model.hydro.mobility`) with the viscosity of the runs'
     convention 8 pi mu = g_perp (c + 1), c = ln(1/aspect^2) (:mod:`shapeflow.model.sbt`)."""
     radius = hydro.Radius(profile, aspect)
-    mu = (log_coefficient(aspect) + 1.0) / (8.0 * np.pi)
+    mu = (sbt.log_coefficient(aspect) + 1.0) / (8.0 * np.pi)
     return lambda r: hydro.mobility(r, radius, mu)
 
 
@@ -224,6 +222,7 @@ def compressed_rod(params: Params, grid: Grid) -> np.ndarray:
     layout = Layout.of(grid, params)
     if not layout.base:
         raise ParameterError("compressed_rod needs a free rod in a flow (the base frame in the state)")
+    evaluate, jacobian_dense = _model(params)
     y = layout.with_base(np.zeros(layout.n_unknowns - 6), [0.0, -0.5 * grid.L + 0.5 * grid.dm[0], 0.0], [0.0, 0.0, 0.5 * np.pi])
     stretch = np.arange(6, y.size, 6)
     for _ in range(50):
@@ -235,9 +234,17 @@ def compressed_rod(params: Params, grid: Grid) -> np.ndarray:
     raise ParameterError("the compressed straight rod did not converge")
 
 
+def _model(params: Params) -> tuple[Callable, Callable]:
+    """(evaluate, jacobian_dense) of the drag law of ``params``: local (:mod:`shapeflow.model.dynamics`) or SBT (:mod:`shapeflow.model.sbt`)."""
+    return (sbt.evaluate, sbt.jacobian_dense) if params.hydro == "sbt" else (dynamics.evaluate, dynamics.jacobian_dense)
+
+
 def exact_jacobian(params: Params, grid: Grid, y: np.ndarray) -> np.ndarray:
     """The exact dense Jacobian (6 n_blocks, 6 n_blocks) about the state y: complex steps of the
-    compiled right-hand side, the fields' nonlocal terms included (the stepper's is banded)."""
+    compiled right-hand side, the fields' nonlocal terms included (the stepper's is banded); with
+    SBT, :func:`shapeflow.model.sbt.jacobian_dense` (complex steps too)."""
+    if params.hydro == "sbt":
+        return sbt.jacobian_dense(params, grid, y)
     coef, ends = params.coefficients(grid.n + 1), end_table(params)
     n = y.size
     V, out = np.empty((grid.n, 6), dtype=complex), np.empty(n, dtype=complex)
@@ -245,7 +252,7 @@ def exact_jacobian(params: Params, grid: Grid, y: np.ndarray) -> np.ndarray:
     for c in range(n):
         yc = y.astype(complex)
         yc[c] += 1e-30j
-        rhs_into(yc, coef, grid.dm, grid.dn, ends, V, out)
+        dynamics.rhs_into(yc, coef, grid.dm, grid.dn, ends, V, out)
         J[:, c] = out.imag * 1e30
     return J
 
