@@ -22,6 +22,7 @@ def _values(resistance) -> dict[str, float]:
 
 @refuse_bad_input
 def drag(
+    ctx: typer.Context,
     hydro: Annotated[str, typer.Option(help="Drag law: sbt (slender-body theory) or local (the model's drag gT).")] = "sbt",
     aspect: Annotated[float, typer.Option(help="Aspect ratio eps = radius / length at the middle, in (0, 0.5).")] = 0.01,
     radius_profile: Annotated[
@@ -54,6 +55,10 @@ def drag(
     if not N_MIN <= n <= N_MAX:
         raise ParameterError(f"--n {n}: the number of grid intervals must be in [{N_MIN}, {N_MAX}]")
     if hydro == "local":
+        given = [name for name in ("aspect", "radius_profile") if ctx.get_parameter_source(name).name != "DEFAULT"]
+        if given:
+            options = ", ".join(f"--{name.replace('_', '-')}" for name in given)
+            raise ParameterError(f"{options}: only with --hydro sbt (the local drag has no radius; allowed: leave them out)")
         params = Params()
         result: dict[str, object] = {
             "hydro": "local", "units": {"translation": "gT L", "rotation": "gT L^3"},

@@ -206,6 +206,8 @@ def _numbers(option: str, text: str, size: int) -> tuple[float, ...]:
 def parse_flow(text: str) -> tuple[float, ...]:
     """The velocity gradient (9,) of ``--flow``: shear:RATE, extension:RATE or nine numbers."""
     kind, colon, rate = text.partition(":")
+    if not colon and kind.strip() in FLOWS:
+        raise ParameterError(f"--flow {text!r}: the rate is missing; give {kind.strip()}:RATE (RATE in 1/T, a finite number)")
     if not colon:
         return _numbers("--flow", text, 9)
     if kind.strip() not in FLOWS:

@@ -1,0 +1,68 @@
+"""A new user's pass over the newest options through the command line, with defaults (flows, the
+drag command): each test reproduces one finding of that pass in a subprocess (the user's path),
+at small N where a default run would be slow."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from shapeflow.io.runfile import load
+
+
+def shapeflow(*args: object) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "shapeflow", *map(str, args)], capture_output=True, text=True, timeout=600)
+
+
+def test_flow_name_without_a_rate_is_refused_naming_the_rate(tmp_path):
+    """``--flow shear`` (the rate forgotten) exits 2 asking for shear:RATE, not for nine numbers."""
+    for kind in ("shear", "extension"):
+        done = shapeflow("run", "--flow", kind, "--out", tmp_path / "x.nc")
+        assert done.returncode == 2 and f"{kind}:RATE" in done.stderr and "Traceback" not in done.stderr
+        assert "9 finite numbers" not in done.stderr
+    assert not (tmp_path / "x.nc").exists()
+
+
+def test_drag_local_refuses_the_slender_body_options():
+    """``drag --hydro local`` printed the local drag and silently ignored --aspect and
+    --radius-profile (``run`` refuses them without --hydro sbt): now exit 2 naming them."""
+    for flags, name in ((("--aspect", "0.05"), "--aspect"), (("--radius-profile", "spheroid"), "--radius-profile")):
+        done = shapeflow("drag", "--hydro", "local", *flags, "--json")
+        assert done.returncode == 2 and name in done.stderr and "--hydro sbt" in done.stderr and not done.stdout
+    local = shapeflow("drag", "--hydro", "local", "--json")
+    assert local.returncode == 0 and json.loads(local.stdout)["rotation_perpendicular"] == pytest.approx(1 / 12)
+
+
+def test_default_start_in_shear_is_along_the_flow_and_does_not_tumble(tmp_path):
+    """The README said ``run --flow shear:5`` tumbles (Jeffery). The CLI's rod starts along x, the
+    flow direction, where Jeffery's rate G B sin(phi)^2 vanishes: over the default t_end (0.5 T,
+    2.5 strain units) the rod stays aligned; tumbling needs a tilted start (Python, docs how-to)."""
+    out = tmp_path / "shear.nc"
+    done = shapeflow("run", "--flow", "shear:5", "--n", 20, "--n-out", 10, "--out", out, "--quiet")
+    assert done.returncode == 0, done.stderr
+    e1 = Rotation.from_rotvec(load(out)["base_theta"].values).apply([1.0, 0.0, 0.0])
+    # measured 1.3e-3 rad at t = 0.5 (the first cell's tilt from the relaxing initial bend); a
+    # tumble turns by pi
+    assert np.abs(np.arctan2(e1[:, 1], e1[:, 0])).max() < 1e-2
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known bug (reported by h51): the flow is evaluated at the absolute lab position, so in planar "
+    "extension the rod's centre (x = L/2 at the start, unstable along x) runs away as exp(RATE t), |G x| grows "
+    "without bound and the step size collapses (the Jacobian leaves out the pose terms, which scale with |G x|); "
+    "the shape dynamics of a linear flow do not depend on the rod's position",
+)
+def test_default_rod_in_strong_extension_finishes(tmp_path):
+    """``run --flow extension:150`` (the README's rate) with the default start: the rod lies along the
+    stretching axis and only stretches by 150 / (8 kT) ~ 0.2%, a run as easy as the shear run
+    (285 steps to 0.5 T at N = 100). Measured: N = 20 exhausts 5000 steps at t = 0.049
+    (N = 100 took 1.18 million steps, 15 min and a 256 MB file to t = 0.08)."""
+    out = tmp_path / "ext.nc"
+    done = shapeflow("run", "--flow", "extension:150", "--n", 20, "--t-end", 0.2, "--max-steps", 5000, "--out", out, "--quiet")
+    assert done.returncode == 0, done.stderr
