@@ -66,3 +66,14 @@ def test_default_rod_in_strong_extension_finishes(tmp_path):
     out = tmp_path / "ext.nc"
     done = shapeflow("run", "--flow", "extension:150", "--n", 20, "--t-end", 0.2, "--max-steps", 5000, "--out", out, "--quiet")
     assert done.returncode == 0, done.stderr
+
+
+def test_seed_of_a_deterministic_run_is_refused(tmp_path):
+    """``run --seed 3`` without noise or a random start ran the same deterministic run for every
+    seed (the seed silently unused): now exit 2 naming --seed and what it needs; with --ic random
+    it is taken."""
+    done = shapeflow("run", "--seed", 3, "--n", 10, "--t-end", 0.001, "--out", tmp_path / "x.nc", "--quiet")
+    assert done.returncode == 2 and "--seed" in done.stderr and "--ic random" in done.stderr
+    assert not (tmp_path / "x.nc").exists()
+    taken = shapeflow("run", "--seed", 3, "--ic", "random", "--n", 10, "--t-end", 0.001, "--out", tmp_path / "r.nc", "--quiet")
+    assert taken.returncode == 0, taken.stderr

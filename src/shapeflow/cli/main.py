@@ -369,6 +369,11 @@ def run(
 
         if seed < 0:
             raise ParameterError(f"--seed {seed}: must be an integer >= 0")
+        if _given(ctx, ("seed",)) and ic == "paper" and temperature == 0.0:
+            raise ParameterError(
+                f"--seed {seed} has no effect: the run is deterministic (--temperature 0) from the paper's initial "
+                "condition; it needs --ic random or --temperature > 0"
+            )
         if not (math.isfinite(temperature) and temperature >= 0.0):
             raise ParameterError(f"--temperature {temperature}: must be finite and >= 0 (kB T in units of kR_perp/L)")
         if thermal_scheme is not None:
