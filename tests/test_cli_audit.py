@@ -13,6 +13,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from shapeflow.io.runfile import load
+from shapeflow.model.grid import Grid
 
 
 def shapeflow(*args: object) -> subprocess.CompletedProcess:
@@ -77,3 +78,20 @@ def test_seed_of_a_deterministic_run_is_refused(tmp_path):
     assert not (tmp_path / "x.nc").exists()
     taken = shapeflow("run", "--seed", 3, "--ic", "random", "--n", 10, "--t-end", 0.001, "--out", tmp_path / "r.nc", "--quiet")
     assert taken.returncode == 0, taken.stderr
+
+
+def test_extending_a_reconstructed_run_keeps_its_reconstruction(tmp_path):
+    """``run --resume FILE --t-end T`` on a reconstructed file rewrote FILE without r and frames
+    (silently dropped); now the reconstruction is redone over every frame."""
+    out = tmp_path / "g.nc"
+    done = shapeflow("run", "--gravity", "0 -1 0", "--n", 10, "--t-end", 0.01, "--n-out", 4, "--out", out, "--quiet", "--reconstruct")
+    assert done.returncode == 0, done.stderr
+    extended = shapeflow("run", "--resume", out, "--t-end", 0.02, "--quiet")
+    assert extended.returncode == 0, extended.stderr
+    ds = load(out)
+    assert ds.sizes["t"] == 9 and "r" in ds and ds["r"].shape[0] == 9
+    # over the resumed part (t = 0.01 .. 0.02) the centroid sinks by g t / gT = 0.01 L (internal forces sum
+    # to zero with isotropic drag): measured 6.9e-9 off (the relaxing initial bend)
+    w = Grid(10).weights
+    centre = np.einsum("tuk,u->tk", ds["r"].values, w) / w.sum()
+    np.testing.assert_allclose(centre[8] - centre[4], [0.0, -0.01, 0.0], atol=1e-7)

@@ -352,6 +352,7 @@ def run(
             options = ", ".join(f"--{name.replace('_', '-')}" for name in fixed)
             raise ParameterError(f"--resume continues the stored run, which fixes {options}; do not give them with it")
         previous = load(resume)
+        reconstruct = reconstruct or "r" in previous  # an extended run keeps its reconstruction, redone over all frames
         if _given(ctx, ("t_end",)):
             from shapeflow.io.runfile import extend_schedule
 
