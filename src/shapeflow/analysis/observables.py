@@ -7,6 +7,7 @@ import numpy as np
 import xarray as xr
 
 from shapeflow.io.runfile import coefficients_of, grid_of, params_of
+from shapeflow.model import spectral
 from shapeflow.model.dynamics import rhs, rhs_numpy
 from shapeflow.model.ends import Layout
 from shapeflow.model.initial import pack
@@ -35,7 +36,8 @@ def kappa_rate(ds: xr.Dataset, t_index: slice | int = slice(None)) -> np.ndarray
         y = pack(h[k], Pi[k], grid, params)
         if layout.base:  # the stored base frame (flows, gravity)
             y[0:3], y[3:6] = ds["base_r"].values[frame], ds["base_theta"].values[frame]
-        rate = layout.shape_part(evaluate(y, coef, grid.dm, grid.dn, layout.ends)).reshape(-1, 6)[:, 4:6]
+        f = spectral.evaluate(y, coef, grid) if grid.spectral else evaluate(y, coef, grid.dm, grid.dn, layout.ends)
+        rate = layout.shape_part(f).reshape(-1, 6)[:, 4:6]
         p = Pi[k, nodes, 1:3]
         kap = np.hypot(p[:, 0], p[:, 1])
         proj = np.einsum("ij,ij->i", p, rate) / np.where(kap > 0, kap, 1.0)

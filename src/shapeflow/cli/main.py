@@ -156,7 +156,7 @@ def _split_activities(activities: dict[str, str | None], profile: list[str]) -> 
 
 #: Options of ``run`` that the run file fixes: refused with --resume (by name).
 FIXED_BY_THE_FILE = (
-    "preset", "alpha", "beta", "delta", "eps", "profile", "n", "spacing", "rtol", "atol", "method",
+    "preset", "alpha", "beta", "delta", "eps", "profile", "n", "spacing", "discretisation", "rtol", "atol", "method",
     "n_out", "dt_out", "ic", "seed", "max_steps", "temperature", "thermal_scheme", "left", "right", "tip_force", "tip_torque",
     "tip_load", "tangential_force", "drag_ratio", "rot_drag_ratio", "flow", "gravity",
 )  # fmt: skip
@@ -288,6 +288,12 @@ def run(
     gravity: Annotated[Optional[str], typer.Option(help=LOAD_HELP["gravity"])] = None,
     n: Annotated[int, typer.Option(help="Grid intervals N.")] = 100,
     spacing: Annotated[str, typer.Option(help="Grid spacing: uniform or clustered.")] = "uniform",
+    discretisation: Annotated[
+        str, typer.Option(
+            help="Discretisation in u: finite-volume (second order) or spectral (Chebyshev collocation on N intervals, "
+            "spectral accuracy for smooth shapes; free ends, uniform coefficients, local drag, temperature 0 only)."
+        )
+    ] = "finite-volume",
     rtol: Annotated[float, typer.Option(help="Relative tolerance.")] = 1e-6,
     atol: Annotated[float, typer.Option(help="Absolute tolerance.")] = 1e-9,
     method: Annotated[
@@ -393,7 +399,7 @@ def run(
         params = Params.preset(preset, **given) if preset else Params(**given)
         t_end = PRESET_T_END.get(preset, T_END) if t_end is None else t_end
         params = params.replace(temperature=temperature) if temperature > 0.0 else params
-        grid = Grid(n=n, spacing=spacing)
+        grid = Grid(n=n, spacing=spacing, discretisation=discretisation)
         chosen = default_method(params.has_fields) if method is None else method
         settings = SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps, method=chosen)
         if not (math.isfinite(t_end) and t_end > 0):

@@ -46,7 +46,7 @@ import numpy as np
 import xarray as xr
 
 from shapeflow._version import __version__
-from shapeflow.model import sbt
+from shapeflow.model import sbt, spectral
 from shapeflow.model.coefficients import Profiles, set_row
 from shapeflow.model.dynamics import node_velocities
 from shapeflow.model.ends import Layout, end_table
@@ -91,6 +91,15 @@ def _provenance() -> dict[str, str]:
     }
 
 
+def _node_velocities(y: np.ndarray, coef: np.ndarray, grid: Grid, params: Params, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(v, Omega) (N+1, 3) each on the nodes, by the run's model (slender-body, spectral or finite-volume)."""
+    if params.hydro == "sbt":
+        return sbt.node_velocities(y, coef, grid, params)
+    if grid.spectral:
+        return spectral.node_velocities(y, coef, grid)
+    return node_velocities(y, coef, grid, ends)
+
+
 def to_dataset(
     traj: Trajectory, params: Params, grid: Grid, settings: SolverSettings, profiles: Profiles | None = None
 ) -> xr.Dataset:
@@ -110,7 +119,7 @@ def to_dataset(
     for k, y in enumerate(traj.Y):
         coef = table.at(float(traj.t[k]))
         profiled[k] = coef[rows]
-        v[k], Om[k] = sbt.node_velocities(y, coef, grid, params) if params.hydro == "sbt" else node_velocities(y, coef, grid, ends)
+        v[k], Om[k] = _node_velocities(y, coef, grid, params, ends)
     dims = ("t", "u", "component")
     ds = xr.Dataset(
         {

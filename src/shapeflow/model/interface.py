@@ -7,15 +7,17 @@ to its compiled functions with :func:`implement`, which registers them as numba 
 the stubs below; a stepper compiled for one model class is specialised to it (the class is part
 of the type), and numba's on-disk cache keeps it between processes (functions passed as
 arguments or captured by a closure would key the cache on a per-process object and recompile
-every time). The state y is ``n_blocks`` blocks of ``block`` unknowns (block size 6: the block
-solver of :mod:`shapeflow.numerics.linalg` is specialised to 6 x 6 blocks).
+every time). The state y is ``n_blocks`` blocks of ``block`` unknowns, the block size being that of
+the Jacobian's blocks in the stepper's workspace (:func:`shapeflow.numerics.rodas.workspace`): 6 for
+the finite-volume rod (the block solver of :mod:`shapeflow.numerics.linalg` is compiled with the
+constant size), all unknowns in one dense block for the spectral rod (:mod:`shapeflow.model.spectral`).
 
 Every model function takes the model instance ``m`` first:
 
 - ``set_time(m, t)``: make the coefficients those at time t (no-op for an autonomous model);
 - ``time_step(m)``: the step of the centred difference for d rhs / dt at fixed y, 0 when autonomous;
 - ``rhs(m, y, out)``: out = dy/dt (n,);
-- ``jacobian(m, y, lower, diag, upper)``: the block-tridiagonal d rhs / dy, blocks (n_blocks, 6, 6);
+- ``jacobian(m, y, lower, diag, upper)``: the block-tridiagonal d rhs / dy, blocks (n_blocks, block, block);
 - ``jvp(m, y, w, out)``: out = J(y) w, exact to round-off;
 - ``jacobian_derivative(m, y, w, lower, diag, upper)``: J'(y)[w] (for tangent vectors);
 - ``record(m, y, f, rec, q)``: write row q of the per-step record ``rec`` (a tuple of arrays

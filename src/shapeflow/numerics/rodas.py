@@ -295,18 +295,18 @@ def _error_norm(k6, y0, y1, rtol, atol):
 
 @njit(cache=True, error_model="numpy")
 def _block_matvec_add(lower, diag, upper, x, out):
-    """out += A x for the block-tridiagonal A = (lower, diag, upper), blocks (nb, 6, 6)."""
-    nb = diag.shape[0]
+    """out += A x for the block-tridiagonal A = (lower, diag, upper), blocks (nb, b, b)."""
+    nb, bs = diag.shape[0], diag.shape[1]
     for i in range(nb):
-        o = 6 * i
-        for r in range(6):
+        o = bs * i
+        for r in range(bs):
             acc = 0.0
-            for q in range(6):
+            for q in range(bs):
                 acc += diag[i, r, q] * x[o + q]
                 if i > 0:
-                    acc += lower[i, r, q] * x[o - 6 + q]
+                    acc += lower[i, r, q] * x[o - bs + q]
                 if i < nb - 1:
-                    acc += upper[i, r, q] * x[o + 6 + q]
+                    acc += upper[i, r, q] * x[o + bs + q]
             out[o + r] += acc
 
 
@@ -444,7 +444,7 @@ def advance(
     """Integrate dy/dt = rhs(t, y) of the model m (:mod:`shapeflow.model.interface`) from t to
     exactly t_stop, in place.
 
-    y, f0: state and rhs at t, (n,), updated (n = 6 n_blocks). h: proposed step. ctrl (2,):
+    y, f0: state and rhs at t, (n,), updated (n = b n_blocks, b the block size of lin). h: proposed step. ctrl (2,):
     controller memory (last accepted h, its error), kept between calls; ctrl[0] <= 0 means none
     yet. rec_t (M,), rec_n (1,): the step record, t after every accepted step and the model's
     record row (``record(m, y, f, rec, q)``, rec a tuple of arrays of M rows), rec_n[0] entries
@@ -455,7 +455,7 @@ def advance(
     returns PAUSED after ``step_limit`` accepted steps (<= 0: no limit), to let the caller poll.
     gamma, a, C, c, d, b, e: the method (the fields of a :class:`Tableau`); order: the controller's
     (the embedded order + 1). max_age, ratio_lo, ratio_hi: when to make a new Jacobian and a new
-    factorisation, err_refresh (the fields of a :class:`Reuse`). lin (LIN_ARRAYS, n_blocks, 6, 6), ft (n,), kept
+    factorisation, err_refresh (the fields of a :class:`Reuse`). lin (LIN_ARRAYS, n_blocks, b, b), ft (n,), kept
     (3,): the caller's linearisation workspace (:func:`workspace`) with the Jacobian, its
     factorisation and d rhs / dt, and kept = (valid, age, h_lu), which carry them from one call
     to the next (so that where the calls return does not change the trajectory); kept[0] = 0: make
@@ -463,12 +463,12 @@ def advance(
     Returns (status, t, h) with h the step proposed for the next call.
     """
     n = y.shape[0]
-    nb = n // BLOCK
     s = c.shape[0]
     p = W.shape[0]
     Jl, Jd, Ju, Ad, Dinv, Lc, Uc = lin[0], lin[1], lin[2], lin[3], lin[4], lin[5], lin[6]
-    work = np.empty((BLOCK, BLOCK))
-    piv = np.empty(BLOCK, dtype=np.int64)
+    nb, bs = Jd.shape[0], Jd.shape[1]  # blocks of the model's Jacobian and their size
+    work = np.empty((bs, bs))
+    piv = np.empty(bs, dtype=np.int64)
     K = np.empty((s, n))
     E = np.empty(n)
     zero = np.zeros(n)
@@ -479,9 +479,9 @@ def advance(
     KW = np.empty((p, s, n))
     Wt = np.zeros((p, n))  # d (J w) / dt at fixed y, w (non-autonomous problems only)
     W1 = np.empty((p, n))
-    Hl = np.empty((p, nb, BLOCK, BLOCK))
-    Hd = np.empty((p, nb, BLOCK, BLOCK))
-    Hu = np.empty((p, nb, BLOCK, BLOCK))
+    Hl = np.empty((p, nb, bs, bs))
+    Hd = np.empty((p, nb, bs, bs))
+    Hu = np.empty((p, nb, bs, bs))
     ws = np.empty(n)
     wm = np.empty(n)
     timed = model.time_step(m) > 0.0
@@ -520,8 +520,8 @@ def advance(
         if need_lu or not (ratio_lo * h_lu <= h <= ratio_hi * h_lu):
             fac = 1.0 / (gamma * h)
             for i in range(nb):
-                for r in range(BLOCK):
-                    for q in range(BLOCK):
+                for r in range(bs):
+                    for q in range(bs):
                         Ad[i, r, q] = -Jd[i, r, q]
                     Ad[i, r, r] += fac
             stats[S_LU] += 1
@@ -596,6 +596,8 @@ def advance(
 LIN_ARRAYS = 7
 
 
-def workspace(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A fresh (empty) linearisation workspace (lin, ft, kept) of :func:`advance` for n unknowns."""
-    return np.empty((LIN_ARRAYS, n // BLOCK, BLOCK, BLOCK)), np.zeros(n), np.zeros(3)
+def workspace(n: int, block: int = BLOCK) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A fresh (empty) linearisation workspace (lin, ft, kept) of :func:`advance` for n unknowns in
+    blocks of ``block`` (the model's Jacobian block size: 6 for the rod's finite volumes, n for a
+    dense model's one block)."""
+    return np.empty((LIN_ARRAYS, n // block, block, block)), np.zeros(n), np.zeros(3)

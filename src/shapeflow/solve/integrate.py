@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from shapeflow.model import sbt
+from shapeflow.model import sbt, spectral
 from shapeflow.model.coefficients import CoefficientTable, Profiles
 from shapeflow.model.dynamics import (
     SHAPE_CHANNELS,
@@ -28,7 +28,7 @@ from shapeflow.model.dynamics import (
     shape_channel_weights,
     shape_channels_into,
 )
-from shapeflow.model.ends import PAPER_ENDS, Layout, end_table
+from shapeflow.model.ends import Layout, end_table
 from shapeflow.model.fields import wrap_rotation
 from shapeflow.model.grid import Grid
 from shapeflow.model.params import ParameterError, Params
@@ -72,21 +72,42 @@ def _validity(y: np.ndarray, settings: SolverSettings, grid: Grid, first: int = 
     return f"the state left the model's validity (strain |h - e1| > max_strain={settings.max_strain:g}): {_worst(strain.reshape(-1), grid, first)}"
 
 
+def _model(table: CoefficientTable, grid: Grid, t: float, params: Params | None, channels: bool = True):
+    """The compiled model of ``grid``'s discretisation: the finite-volume rod or the spectral one."""
+    if grid.spectral:
+        return spectral.spectral(table, grid, t, params, channels)
+    return rod(table, grid, t, params, channels)
+
+
+def _rate(model, y: np.ndarray, grid: Grid) -> np.ndarray:
+    """dy/dt of the model at y (compiled), with its coefficients now."""
+    if grid.spectral:
+        return spectral.evaluate(y, model.coef, grid)
+    return rhs(y, model.coef, grid.dm, grid.dn, model.ends)
+
+
+def _workspace(y: np.ndarray, grid: Grid) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The stepper's linearisation workspace: 6 x 6 blocks, or the spectral model's one dense block."""
+    return rodas.workspace(y.size, y.size if grid.spectral else rodas.BLOCK)
+
+
 @functools.cache
-def _warm_up() -> None:
+def _warm_up(discretisation: str = "finite-volume") -> None:
     """Compile (or load from numba's cache) the stepper on a tiny problem, so that the timed
     integration (``solver_wall_s``) excludes compilation."""
-    grid = Grid(8)
+    grid = Grid(8, discretisation=discretisation)
     coef = Params(alpha=1.0).coefficients(grid.n + 1)
     y = np.full(grid.n_unknowns, 1e-6)
-    f = rhs(y, coef, grid.dm, grid.dn, PAPER_ENDS)
     stats = np.zeros(rodas.N_STATS, dtype=np.int64)
-    for table in (CoefficientTable(coef), Profiles({"alpha": "1 + t"}).table(Params(), grid, 1.0, n_knots=3)):
-        for p in (0, 1):
+    tables = (CoefficientTable(coef), Profiles({"alpha": "1 + t"}).table(Params(), grid, 1.0, n_knots=3))
+    for table in tables[:1] if grid.spectral else tables:
+        model = _model(table, grid, 0.0, None)
+        f = _rate(model, y, grid)
+        for p in (0,) if grid.spectral else (0, 1):
             rodas.advance(
-                rod(table, grid, 0.0), y.copy(), f.copy(), 0.0, 1e-6, 1e-5, 1e-6, 1e-9, math.inf, 1e-14, 100, stats,
+                model, y.copy(), f.copy(), 0.0, 1e-6, 1e-5, 1e-6, 1e-9, math.inf, 1e-14, 100, stats,
                 np.zeros(2), *StepRecord(4).buffers(), np.ones((p, y.size)), False, 0, *_method(rodas.RODAS4, rodas.EVERY_STEP),
-                *rodas.workspace(y.size),
+                *_workspace(y, grid),
             )  # fmt: skip
 
 
@@ -97,12 +118,13 @@ def _method(tableau: rodas.Tableau, reuse: rodas.Reuse) -> tuple:
     return (t.gamma, t.a, t.C, t.c, t.d, t.embedded + 1, t.b, t.e, *reuse)
 
 
-def _method_text(tableau: rodas.Tableau) -> str:
+def _method_text(tableau: rodas.Tableau, dense: bool = False) -> str:
     kind = "Rosenbrock" if tableau.w_order < 2 else f"Rosenbrock-W (W-order {tableau.w_order})"
-    return f"{tableau.name} ({kind} {tableau.order}({tableau.embedded}), analytic block-tridiagonal Jacobian)"
+    jacobian = "exact dense Jacobian (spectral)" if dense else "analytic block-tridiagonal Jacobian"
+    return f"{tableau.name} ({kind} {tableau.order}({tableau.embedded}), {jacobian})"
 
 
-def _stats(state: StepperState, t: float, tableau: rodas.Tableau, reuse: rodas.Reuse) -> dict[str, object]:
+def _stats(state: StepperState, t: float, tableau: rodas.Tableau, reuse: rodas.Reuse, dense: bool = False) -> dict[str, object]:
     st = state.stats
     return {
         "solver_wall_s": state.wall_s,
@@ -115,7 +137,7 @@ def _stats(state: StepperState, t: float, tableau: rodas.Tableau, reuse: rodas.R
         "n_factor_reused": int(st[rodas.S_REUSED]),
         "last_step": state.h,
         "t_reached": t,
-        "method": _method_text(tableau),
+        "method": _method_text(tableau, dense),
         "jacobian_reuse": reuse.describe(),
     }
 
@@ -142,7 +164,7 @@ class _Pacer:
 
 def _record_entry(y: np.ndarray, f: np.ndarray, coef: np.ndarray, grid: Grid, params: Params) -> tuple[np.ndarray, np.ndarray]:
     """(v, Omega) at u = 0 and the shape channels with rates of state y (rate f): a record row."""
-    v, Omega = node_velocities(y, coef, grid, end_table(params))
+    v, Omega = spectral.node_velocities(y, coef, grid) if grid.spectral else node_velocities(y, coef, grid, end_table(params))
     G = np.empty(2 * len(SHAPE_CHANNELS))
     shape_channels_into(y, f, shape_channel_weights(grid, params), G)
     return np.concatenate([v[0], Omega[0]]), G
@@ -207,22 +229,22 @@ def integrate(
         done, state, record = resume
         Y[: state.i_out] = done
         y = Y[state.i_out - 1].copy()
-    _warm_up()
+    _warm_up(grid.discretisation)
     tableau = rodas.ALL_METHODS[settings.method]
     reuse = rodas.default_reuse(tableau) if reuse is None else reuse
     method = _method(tableau, reuse)
     t = float(t_out[state.i_out - 1])
-    model = rod(table, grid, t, params)  # its coefficients: a working copy the stepper rewrites
-    f = rhs(y, model.coef, grid.dm, grid.dn, model.ends)
+    model = _model(table, grid, t, params)  # its coefficients: a working copy the stepper rewrites
+    f = _rate(model, y, grid)
     if resume is None:
         record.append(t, *_record_entry(y, f, model.coef, grid, params))
     tracker.on_start(t)
-    no_tangent, pacer, lin = np.empty((0, y.size)), _Pacer(), rodas.workspace(y.size)
+    no_tangent, pacer, lin = np.empty((0, y.size)), _Pacer(), _workspace(y, grid)
     last_poll = time.perf_counter()
 
     def partial(status: str, message: str) -> Trajectory:
         i = state.i_out
-        return Trajectory(t_out[:i].copy(), Y[:i].copy(), t_out, state, _stats(state, t, tableau, reuse), status, message, record)
+        return Trajectory(t_out[:i].copy(), Y[:i].copy(), t_out, state, _stats(state, t, tableau, reuse, grid.spectral), status, message, record)
 
     def step(limit: int) -> tuple[int, float, float]:
         return rodas.advance(
@@ -267,7 +289,7 @@ def integrate(
         last_poll = time.perf_counter()
         if reason is not None and state.i_out < t_out.size:
             raise SolverFailure(*_failure(partial, INTERRUPTED, f"run interrupted at t={t:.6g} ({reason})"))
-    return Trajectory(t_out.copy(), Y, t_out, state, _stats(state, t, tableau, reuse), record=record)
+    return Trajectory(t_out.copy(), Y, t_out, state, _stats(state, t, tableau, reuse, grid.spectral), record=record)
 
 
 def tangent_flow(
@@ -289,6 +311,8 @@ def tangent_flow(
     augmented Jacobian [[J, 0], [J'(y)[w], J]] over steps as it keeps J (its order holds for any
     matrix); reuse as for :func:`integrate`. Raises
     :class:`SolverFailure` if the stepper fails."""
+    if grid.spectral:
+        raise ParameterError("tangent vectors (Lyapunov exponents) need discretisation='finite-volume'; the spectral model has no J'(y)[w]")
     if params.has_fields:
         raise ParameterError(
             "the variational equation needs the exact Jacobian; with flow/gravity the stepper's leaves out the "

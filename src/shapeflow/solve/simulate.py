@@ -17,7 +17,7 @@ from shapeflow.io.runfile import (
     to_dataset,
     trajectory_bytes,
 )
-from shapeflow.model import initial
+from shapeflow.model import initial, spectral
 from shapeflow.model.coefficients import Profiles, Spec
 from shapeflow.model.dynamics import SHAPE_CHANNELS
 from shapeflow.model.grid import Grid
@@ -128,6 +128,8 @@ def simulate(
     check_output_size(t_out.size, grid)
     y = initial_state(grid, y0, seed, params=params)
     profiles = profiles if isinstance(profiles, Profiles) else Profiles(dict(profiles or {}))
+    if grid.spectral:
+        spectral.check_supported(params, profiles=bool(profiles.specs))
     if params.temperature > 0.0:
         if profiles.specs:
             raise ParameterError("profiles with temperature > 0: the thermal model takes uniform coefficients only")

@@ -1,0 +1,287 @@
+"""The rod by Chebyshev collocation in u (docs/theory.md, "Spectral discretisation in u"): a model
+for the compiled steppers (:mod:`shapeflow.model.interface`), free (stress-free) ends only.
+
+On the N + 1 Chebyshev-Lobatto nodes u_j = L (1 - cos(pi j / N)) / 2 of
+``Grid(N, discretisation="spectral")`` the state is, as for the finite volumes, (w, Pi) at the N - 1
+interior nodes with h = e1, Pi = 0 at the two end nodes. With D the differentiation matrix of the
+degree-N interpolant (:class:`shapeflow.model.chebyshev.Chebyshev`), the physics of
+:mod:`shapeflow.model.physics` is collocated: F, M, f, m on all nodes, the velocities on all nodes
+(the ends included)
+
+    gT v_j = (D F)_j + Pi_j x F_j + f_j,   gR Omega_j = (D M)_j + Pi_j x M_j + h_j x F_j + m_j,
+
+and the rates at the interior nodes dh_j/dt = (D v)_j + Pi_j x v_j + h_j x Omega_j,
+dPi_j/dt = (D Omega)_j + Pi_j x Omega_j. Conservative form: with the Clenshaw-Curtis weights c_j,
+sum_j c_j (D v)_j = v(L) - v(0) exactly (D v is the exact derivative of a polynomial of degree N,
+integrated exactly by the rule), the discrete int dv/du du of the continuum.
+
+The Jacobian is dense, one block of 6 (N-1) (the steppers' block solver is then a dense LU with
+partial pivoting, :mod:`shapeflow.numerics.linalg`), exact by complex steps through the compiled
+right-hand side, column by column; ``jvp`` is one complex step. Tangent vectors (J'(y)[w]) are not
+provided: :func:`jacobian_derivative` raises.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from shapeflow.model import interface
+from shapeflow.model import rod as rod_model
+from shapeflow.model.chebyshev import Chebyshev
+from shapeflow.model.coefficients import CoefficientTable
+from shapeflow.model.dynamics import (
+    ALPHA,
+    BETA,
+    DELTA,
+    EPS,
+    GR,
+    GRP,
+    GT,
+    GTP,
+    KR1,
+    KR2,
+    KT1,
+    KT2,
+    PT,
+    shape_channel_weights,
+    shape_channels_into,
+)
+from shapeflow.model.grid import Grid
+from shapeflow.model.params import ParameterError, Params
+from shapeflow.model.physics import (
+    active_density,
+    curvature_rate,
+    elastic_force,
+    elastic_moment,
+    force_balance,
+    strain_rate,
+    torque_balance,
+)
+
+#: Imaginary step of the complex steps (exact to round-off for any tiny step).
+STEP = rod_model.STEP
+
+
+def check_supported(params: Params, profiles: bool = False) -> None:
+    """Raise :class:`ParameterError`, naming the parameter, for what the spectral model does not
+    cover: ends other than free, tip loads, temperature > 0, flows or gravity, hydro='sbt',
+    coefficient profiles."""
+    unsupported = {
+        "left": (params.left != "free", f"left={params.left!r}; allowed: free"),
+        "right": (params.right != "free", f"right={params.right!r}; allowed: free"),
+        "tip_force": (params.tip_force != 0.0 or params.tip_torque != 0.0, "tip_force/tip_torque must be 0"),
+        "temperature": (params.temperature > 0.0, f"temperature={params.temperature:g} must be 0"),
+        "flow": (params.has_fields, "flow/gravity must be zero"),
+        "hydro": (params.hydro != "local", f"hydro={params.hydro!r}; allowed: local"),
+        "profiles": (profiles, "coefficient profiles are not supported (uniform coefficients only)"),
+    }
+    for name, (bad, text) in unsupported.items():
+        if bad:
+            raise ParameterError(f"discretisation='spectral' (free ends, uniform coefficients, local drag): {name}: {text}")
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _node(y, j, n):
+    """(w, Pi) at node j: from y at the interior nodes, zero at the two free ends."""
+    if j == 0 or j == n:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    b = 6 * (j - 1)
+    return y[b], y[b + 1], y[b + 2], y[b + 3], y[b + 4], y[b + 5]
+
+
+@njit(cache=True, error_model="numpy")
+def node_velocities_into(y, coef, D, FM, V):
+    """(v, Omega) on the N+1 nodes into V (N+1, 6); FM (N+1, 6): workspace (F, M on the nodes),
+    of y's dtype like V."""
+    n = D.shape[0] - 1
+    for j in range(n + 1):
+        w0, w1, w2, p0, p1, p2 = _node(y, j, n)
+        FM[j, 0], FM[j, 1], FM[j, 2] = elastic_force(coef[KT1, j], coef[KT2, j], w0, w1, w2)
+        FM[j, 3], FM[j, 4], FM[j, 5] = elastic_moment(coef[KR1, j], coef[KR2, j], p0, p1, p2)
+    for j in range(n + 1):
+        d0 = d1 = d2 = d3 = d4 = d5 = 0.0 * FM[0, 0]
+        for k in range(n + 1):
+            a = D[j, k]
+            d0 += a * FM[k, 0]
+            d1 += a * FM[k, 1]
+            d2 += a * FM[k, 2]
+            d3 += a * FM[k, 3]
+            d4 += a * FM[k, 4]
+            d5 += a * FM[k, 5]
+        w0, w1, w2, p0, p1, p2 = _node(y, j, n)
+        P, F, M = (p0, p1, p2), (FM[j, 0], FM[j, 1], FM[j, 2]), (FM[j, 3], FM[j, 4], FM[j, 5])
+        f1, f2 = active_density(coef[ALPHA, j], coef[EPS, j], p1, p2)
+        m1, m2 = active_density(coef[DELTA, j], coef[BETA, j], p1, p2)
+        b0, b1, b2 = force_balance((d0, d1, d2), P, F, (coef[PT, j], f1, f2))
+        c0, c1, c2 = torque_balance((d3, d4, d5), P, M, (1.0 + w0, w1, w2), F, (0.0, m1, m2))
+        V[j, 0], V[j, 1], V[j, 2] = b0 / coef[GTP, j], b1 / coef[GT, j], b2 / coef[GT, j]
+        V[j, 3], V[j, 4], V[j, 5] = c0 / coef[GRP, j], c1 / coef[GR, j], c2 / coef[GR, j]
+
+
+@njit(cache=True, error_model="numpy")
+def rhs_into(y, coef, D, FM, V, out):
+    """dy/dt into out (6 (N-1),); V (N+1, 6) ends holding the node velocities, FM a workspace."""
+    node_velocities_into(y, coef, D, FM, V)
+    n = D.shape[0] - 1
+    for j in range(1, n):
+        d0 = d1 = d2 = d3 = d4 = d5 = 0.0 * V[0, 0]
+        for k in range(n + 1):
+            a = D[j, k]
+            d0 += a * V[k, 0]
+            d1 += a * V[k, 1]
+            d2 += a * V[k, 2]
+            d3 += a * V[k, 3]
+            d4 += a * V[k, 4]
+            d5 += a * V[k, 5]
+        b = 6 * (j - 1)
+        P, H = (y[b + 3], y[b + 4], y[b + 5]), (1.0 + y[b], y[b + 1], y[b + 2])
+        v, O = (V[j, 0], V[j, 1], V[j, 2]), (V[j, 3], V[j, 4], V[j, 5])
+        out[b], out[b + 1], out[b + 2] = strain_rate((d0, d1, d2), P, v, H, O)
+        out[b + 3], out[b + 4], out[b + 5] = curvature_rate((d3, d4, d5), P, O)
+
+
+@njit(cache=True, error_model="numpy")
+def jacobian_into(y, coef, D, FMc, Vc, yc, fc, J):
+    """The exact Jacobian d(dy/dt)/dy (n, n) into J by n complex steps (FMc, Vc (N+1, 6), yc, fc
+    (n,): complex workspaces)."""
+    n = y.shape[0]
+    for j in range(n):
+        yc[j] = y[j]
+    for c in range(n):
+        yc[c] = complex(y[c], STEP)
+        rhs_into(yc, coef, D, FMc, Vc, fc)
+        yc[c] = y[c]
+        for r in range(n):
+            J[r, c] = fc[r].imag / STEP
+
+
+class Spectral(NamedTuple):
+    """The spectral rod model: coef (13, N+1) the coefficients now, rows/knots/poly their time
+    dependence (:class:`~shapeflow.model.coefficients.CoefficientTable`), D (N+1, N+1) the
+    differentiation matrix [1/L], chan_w (8, N-1) the shape-channel weights (0 rows: none), then
+    workspaces."""
+
+    coef: np.ndarray
+    rows: np.ndarray
+    knots: np.ndarray
+    poly: np.ndarray
+    D: np.ndarray
+    chan_w: np.ndarray
+    FM: np.ndarray  # (N+1, 6) F, M on the nodes
+    V: np.ndarray  # (N+1, 6) node velocities of the last rhs evaluation
+    FMc: np.ndarray  # complex copies of FM, V
+    Vc: np.ndarray
+    yc: np.ndarray  # (n,) complex
+    fc: np.ndarray  # (n,) complex
+
+    @property
+    def block(self) -> int:
+        """The size of the Jacobian's one block: all unknowns."""
+        return self.yc.shape[0]
+
+
+def differentiation(grid: Grid) -> np.ndarray:
+    """D (N+1, N+1) [1/L]: d/du of the degree-N interpolant on the nodes of a spectral ``grid``."""
+    if not grid.spectral:
+        raise ParameterError(f"grid discretisation={grid.discretisation!r}: the spectral model needs discretisation='spectral'")
+    return Chebyshev(grid.n).D / grid.L
+
+
+def spectral(table: CoefficientTable, grid: Grid, t: float, params: Params | None = None, channels: bool = True) -> Spectral:
+    """The spectral model of ``grid`` with coefficients ``table`` at time t [T] (``params``: checked
+    by :func:`check_supported`); ``channels``: record the shape channels after every step."""
+    if params is not None:
+        check_supported(params)
+    n, nu = grid.n, 6 * (grid.n - 1)
+    chan_w = shape_channel_weights(grid, params) if channels else np.empty((0, n - 1))
+    c = np.complex128
+    return Spectral(
+        table.at(t), table.rows, table.knots, table.poly, differentiation(grid), chan_w, np.empty((n + 1, 6)),
+        np.empty((n + 1, 6)), np.empty((n + 1, 6), dtype=c), np.empty((n + 1, 6), dtype=c), np.empty(nu, dtype=c),
+        np.empty(nu, dtype=c),
+    )  # fmt: skip
+
+
+def evaluate(y: np.ndarray, coef: np.ndarray, grid: Grid) -> np.ndarray:
+    """dy/dt (6 (N-1),) at y with the coefficient table coef (13, N+1) (compiled)."""
+    n = grid.n
+    out = np.empty(6 * (n - 1))
+    rhs_into(np.ascontiguousarray(y, dtype=float), coef, differentiation(grid), np.empty((n + 1, 6)), np.empty((n + 1, 6)), out)
+    return out
+
+
+def node_velocities(y: np.ndarray, coef: np.ndarray, grid: Grid) -> tuple[np.ndarray, np.ndarray]:
+    """v and Omega on the N+1 nodes, (N+1, 3) each, collocated (no averaging or extrapolation)."""
+    V = np.empty((grid.n + 1, 6))
+    node_velocities_into(np.ascontiguousarray(y, dtype=float), coef, differentiation(grid), np.empty((grid.n + 1, 6)), V)
+    return V[:, :3], V[:, 3:]
+
+
+def jacobian_dense(params: Params, grid: Grid, y: np.ndarray | None = None) -> np.ndarray:
+    """The dense Jacobian (6 (N-1), 6 (N-1)) at y (default: the straight rod, y = 0)."""
+    check_supported(params)
+    y = np.zeros(6 * (grid.n - 1)) if y is None else np.ascontiguousarray(y, dtype=float)
+    m = spectral(CoefficientTable(params.coefficients(grid.n + 1)), grid, 0.0, params, channels=False)
+    J = np.empty((y.size, y.size))
+    jacobian_into(y, m.coef, m.D, m.FMc, m.Vc, m.yc, m.fc, J)
+    return J
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def set_time(m, t):
+    rod_model.coef_at(t, m.coef, m.rows, m.knots, m.poly)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def time_step(m):
+    """A 1e-4 of the knot spacing [T] (0: autonomous)."""
+    return 1e-4 * (m.knots[1] - m.knots[0]) if m.rows.shape[0] > 0 else 0.0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def rhs(m, y, out):
+    rhs_into(y, m.coef, m.D, m.FM, m.V, out)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def jacobian(m, y, lower, diag, upper):
+    """The one block diag[0] (n, n); lower, upper (1, n, n) are not used (zero)."""
+    lower[0, :, :] = 0.0
+    upper[0, :, :] = 0.0
+    jacobian_into(y, m.coef, m.D, m.FMc, m.Vc, m.yc, m.fc, diag[0])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def jvp(m, y, w, out):
+    """out = J(y) w by one complex step through the compiled right-hand side."""
+    yc, fc = m.yc, m.fc
+    for j in range(y.shape[0]):
+        yc[j] = complex(y[j], STEP * w[j])
+    rhs_into(yc, m.coef, m.D, m.FMc, m.Vc, fc)
+    for j in range(y.shape[0]):
+        out[j] = fc[j].imag / STEP
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def jacobian_derivative(m, y, w, Hl, Hd, Hu):
+    raise NotImplementedError("tangent vectors (J'(y)[w]) are not available for the spectral discretisation")
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def record(m, y, f, rec, q):
+    """rec = (V (M, 6), G (M, 2K)): (v, Omega) at u = 0 (node 0 of the rhs evaluation of f) and
+    the shape channels with rates."""
+    rec_v, rec_g = rec
+    for r in range(6):
+        rec_v[q, r] = m.V[0, r]
+    if m.chan_w.shape[0] > 0:
+        shape_channels_into(y, f, m.chan_w, rec_g[q])
+
+
+interface.implement(
+    Spectral, set_time=set_time, time_step=time_step, rhs=rhs, jacobian=jacobian, jvp=jvp,
+    jacobian_derivative=jacobian_derivative, record=record,
+)  # fmt: skip
