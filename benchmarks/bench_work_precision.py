@@ -27,6 +27,11 @@ and against scipy BDF. ``cost`` splits shapeflow's steps into Jacobians, factori
 and right-hand sides (counters times the kernel costs of ``kernels``), against one banded LAPACK
 factorisation (dgbtrf) plus one rhs.
 
+The spectral discretisation in u (``Grid(N, discretisation="spectral")``, Chebyshev collocation,
+:mod:`shapeflow.model.spectral`; rodas5 with its dense exact Jacobian) joins the continuum-error part
+as one of shapeflow's methods, ``rodas5-spectral``: N = 12 .. 24 (--quick: 12, 16, 20) at rtol 1e-6 ..
+1e-10, its error against the same continuum reference (its time error is not measured: no N = 100).
+
 Writes ``benchmarks/results/work_precision.json`` and ``work_precision.png``. Usage::
 
     python benchmarks/bench_work_precision.py            # full: ~12 min on 2 shared cores
@@ -53,7 +58,7 @@ from scipy.integrate import BDF, Radau, solve_ivp
 from scipy.interpolate import CubicSpline, PPoly
 
 import shapeflow as sf
-from shapeflow.model import dynamics, initial
+from shapeflow.model import dynamics, initial, spectral
 from shapeflow.model.ends import PAPER_ENDS
 from shapeflow.model.grid import mean_speed
 from shapeflow.numerics import linalg
@@ -67,7 +72,12 @@ N = 100
 BAND = 11  # lower and upper bandwidth of the block-tridiagonal Jacobian (6x6 blocks, node order)
 ATOL_PER_RTOL = 1e-3
 LEVELS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
-SHAPEFLOW = ("rodas5", "rodas4", "ros34pw2", "ros34pw3")
+#: The spectral discretisation (rodas5 on Chebyshev nodes), a shapeflow method of the continuum-error part.
+SPECTRAL = "rodas5-spectral"
+SHAPEFLOW = ("rodas5", "rodas4", "ros34pw2", "ros34pw3", SPECTRAL)
+#: The spectral scheme's N and tolerances (full run; --quick: the first three N, rtol 1e-6, 1e-8, 1e-10 too).
+SPECTRAL_NS = (12, 16, 20, 24)
+SPECTRAL_RTOLS = (1e-6, 1e-8, 1e-10)
 
 
 @dataclass(frozen=True)
@@ -119,7 +129,7 @@ def oscillation(t: np.ndarray, x: np.ndarray) -> dict[str, float | None]:
 
 def observables(case: Case, params: sf.Params, grid: sf.Grid, t: np.ndarray, Y: np.ndarray) -> dict[str, float | None]:
     coef = params.coefficients(grid.n + 1)
-    v, Omega = dynamics.node_velocities(Y[-1], coef, grid)
+    v, Omega = spectral.node_velocities(Y[-1], coef, grid) if grid.spectral else dynamics.node_velocities(Y[-1], coef, grid)
     out = {"speed": mean_speed(v, grid.weights), "rotation_rate": mean_speed(Omega, grid.weights)}
     if "period" in case.observables:
         out |= oscillation(t, Y[:, 6 * (grid.n // 2 - 1) + 5])
@@ -229,7 +239,8 @@ def cvode_steps(params: sf.Params, grid: sf.Grid, t_end: float, rtol: float) -> 
 
 
 SOLVERS: dict[str, Callable] = {
-    **{name: run_shapeflow(name) for name in SHAPEFLOW},
+    **{name: run_shapeflow(name) for name in SHAPEFLOW if name != SPECTRAL},
+    SPECTRAL: run_shapeflow("rodas5"),  # swept on the spectral grids only (sweep's discretisation)
     "cvode-bdf-band": run_cvode,
     "scipy-bdf": run_scipy(BDF),
     "scipy-radau": run_scipy(Radau),
@@ -285,11 +296,16 @@ def references(case: Case, ns: tuple[int, ...], cross: tuple[str, ...], rtol_ref
 # ----------------------------------------------------------------------------
 
 
-def sweep(case: Case, n: int, solvers: tuple[str, ...], rtols: tuple[float, ...], repeats: int) -> list[dict]:
+def sweep(
+    case: Case, n: int, solvers: tuple[str, ...], rtols: tuple[float, ...], repeats: int, discretisation: str = "finite-volume"
+) -> list[dict]:
     """Per solver and rtol at N = n: median wall time, counters and observables; solvers interleaved."""
-    params, grid = sf.Params.preset(case.preset), sf.Grid(n)
+    params, grid = sf.Params.preset(case.preset), sf.Grid(n, discretisation=discretisation)
     t_out = output_times(case.t_end, case.n_out)
-    points = {(s, rtol): {"case": case.preset, "solver": s, "N": n, "rtol": rtol, "n_out": case.n_out, "wall_s_all": []} for rtol in rtols for s in solvers}
+    points = {
+        (s, rtol): {"case": case.preset, "solver": s, "N": n, "discretisation": discretisation, "rtol": rtol, "n_out": case.n_out, "wall_s_all": []}
+        for rtol in rtols for s in solvers
+    }  # fmt: skip
     for _ in range(repeats):
         for rtol in rtols:
             for s in solvers:
@@ -320,7 +336,7 @@ def add_errors(points: list[dict], refs: dict[str, dict]) -> None:
         if "failed" in p:
             continue
         for k, r in refs.items():
-            if p["N"] == N:
+            if p["N"] == N and p["discretisation"] == "finite-volume":
                 p[f"time_error.{k}"] = rel(p[k], r["time_reference"])
             p[f"total_error.{k}"] = rel(p[k], r["continuum"])
 
@@ -465,7 +481,7 @@ def cost_split(point: dict, k: dict[str, float]) -> dict[str, float]:
 # ----------------------------------------------------------------------------
 
 
-STYLE = {"rodas5": ("C0", "o"), "rodas4": ("C1", "s"), "ros34pw2": ("C5", "P"), "ros34pw3": ("C6", "X"), "cvode-bdf-band": ("C2", "^"), "scipy-bdf": ("C3", "v"), "scipy-radau": ("C4", "D")}
+STYLE = {"rodas5": ("C0", "o"), "rodas4": ("C1", "s"), "ros34pw2": ("C5", "P"), "ros34pw3": ("C6", "X"), "cvode-bdf-band": ("C2", "^"), "scipy-bdf": ("C3", "v"), "scipy-radau": ("C4", "D"), SPECTRAL: ("C7", "*")}
 
 
 def plot(results: dict, path: Path) -> None:
@@ -479,12 +495,20 @@ def plot(results: dict, path: Path) -> None:
 
     panels = [key.split(" ") for key in results["references"]]
     fig, axes = plt.subplots(2, len(panels), figsize=(3.4 * len(panels), 6.8), squeeze=False)
-    sizes = sorted({p["N"] for p in results["points"].values()})
+    sizes = sorted({p["N"] for p in results["points"].values() if p.get("discretisation", "finite-volume") == "finite-volume"})
     for j, (case, k) in enumerate(panels):
         ref = results["references"][f"{case} {k}"]
         for i, kind in enumerate(("time_error", "total_error")):
             ax = axes[i, j]
             for s, (color, marker) in STYLE.items():
+                if s == SPECTRAL:  # its lower envelope over N and rtol, one line
+                    ok = sorted((p for p in results["points"].values() if p["case"] == case and p["solver"] == s
+                                 and p.get(f"{kind}.{k}") is not None), key=lambda p: p["wall_s"])
+                    front = [p for q, p in enumerate(ok) if all(p[f"{kind}.{k}"] < o[f"{kind}.{k}"] for o in ok[:q])]
+                    if front:
+                        ax.loglog([p["wall_s"] for p in front], [max(p[f"{kind}.{k}"], 1e-15) for p in front], ls="-", marker=marker,
+                                  ms=6, color=color, label="rodas5, spectral (envelope over N, rtol)")
+                    continue
                 for n, ls in zip(sizes, ("-", "--", ":")):
                     ok = sorted((p for p in results["points"].values() if p["case"] == case and p["solver"] == s and p["N"] == n
                                  and p.get(f"{kind}.{k}") is not None), key=lambda p: p["rtol"])
@@ -544,7 +568,8 @@ def main() -> None:
     quick = args.quick
     rtols = (1e-4, 1e-6) if quick else (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
     repeats = args.repeats or (1 if quick else 3)
-    solvers = tuple(s for s in SOLVERS if not (quick and s == "scipy-radau"))
+    solvers = tuple(s for s in SOLVERS if s != SPECTRAL and not (quick and s == "scipy-radau"))
+    spectral_ns = SPECTRAL_NS[:3] if quick else SPECTRAL_NS
     ns = (50, 100, 200) if quick else (100, 200, 400)
     cross = ("cvode-bdf-band",) if quick else ("rodas4", "cvode-bdf-band")
     rtol_ref, rtol_n = (1e-10, 1e-8) if quick else (1e-11, 1e-10)
@@ -552,12 +577,13 @@ def main() -> None:
 
     start_all = time.perf_counter()
     for s in SOLVERS:  # compile or load every kernel and callback before timing
-        SOLVERS[s](sf.Params(alpha=50), sf.Grid(8), output_times(1e-3, 2), 1e-4)
+        SOLVERS[s](sf.Params(alpha=50), sf.Grid(8, discretisation="spectral" if s == SPECTRAL else "finite-volume"), output_times(1e-3, 2), 1e-4)
     results: dict[str, object] = {
         "machine": {"platform": platform.platform(), "python": platform.python_version(), "cpus": os.cpu_count(),
                     "load": "shared with other busy sessions (timings indicative; ratios from interleaved runs)"},
         "settings": {"N": N, "rtols": list(rtols), "atol_per_rtol": ATOL_PER_RTOL, "rtol_reference": rtol_ref, "rtol_richardson": rtol_n,
                      "cross_checks": list(cross), "N_richardson": list(ns), "extra_N_total_error": [n for n, _ in total_sweeps],
+                     "spectral_N": list(spectral_ns), "spectral_rtols": list(SPECTRAL_RTOLS),
                      "repeats": repeats, "solvers": list(solvers), "quick": quick},
         "command": "python benchmarks/bench_work_precision.py" + (" --quick" if quick else ""),
         "kernels": kernel_costs(sf.Params.preset("limit-cycle"), sf.Grid(N)),
@@ -574,6 +600,8 @@ def main() -> None:
         points = sweep(case, N, solvers, rtols, repeats)
         for n, extra in total_sweeps:
             points += sweep(case, n, solvers, extra, repeats)
+        for n in spectral_ns:
+            points += sweep(case, n, (SPECTRAL,), SPECTRAL_RTOLS, repeats, "spectral")
         add_errors(points, refs)
         results["references"] |= {f"{name} {k}": r for k, r in refs.items()}
         for k in case.observables:
@@ -583,7 +611,7 @@ def main() -> None:
         for p in points:
             key = f"{name} {p['solver']} N={p['N']} rtol={p['rtol']:.0e}"
             results["points"][key] = p
-            if p["solver"] in SHAPEFLOW and p["N"] == N and "failed" not in p:
+            if p["solver"] in SHAPEFLOW and p["N"] == N and p["discretisation"] == "finite-volume" and "failed" not in p:
                 results["cost"][key] = cost_split(p, results["kernels"])
     results["total_runtime_s"] = time.perf_counter() - start_all
     print_tables(results)
