@@ -29,13 +29,15 @@ factorisation (dgbtrf) plus one rhs.
 
 The spectral discretisation in u (``Grid(N, discretisation="spectral")``, Chebyshev collocation,
 :mod:`shapeflow.model.spectral`; rodas5 with its dense exact Jacobian) joins the continuum-error part
-as one of shapeflow's methods, ``rodas5-spectral``: N = 12 .. 24 (--quick: 12, 16, 20) at rtol 1e-6 ..
-1e-10, its error against the same continuum reference (its time error is not measured: no N = 100).
+as one of shapeflow's methods, ``rodas5-spectral``: N = 12 .. 28 at rtol 1e-6, 1e-7 (--quick: N = 12, 16,
+20 at rtol 1e-6), its error against the same continuum reference (its time error is not measured: no
+N = 100). Below ~3e-7 (--quick) or ~2e-8 (full run) that reference's own error, not the scheme's, is
+measured.
 
 Writes ``benchmarks/results/work_precision.json`` and ``work_precision.png``. Usage::
 
-    python benchmarks/bench_work_precision.py            # full: ~12 min on 2 shared cores
-    python benchmarks/bench_work_precision.py --quick    # ~1 min: rtol 1e-4, 1e-6; one repeat; no scipy Radau
+    python benchmarks/bench_work_precision.py            # full: ~12 min on 2 shared cores, and ~8 more (estimated) for the spectral points
+    python benchmarks/bench_work_precision.py --quick    # ~2 min: rtol 1e-4, 1e-6; one repeat; no scipy Radau
 """
 
 from __future__ import annotations
@@ -75,9 +77,12 @@ LEVELS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
 #: The spectral discretisation (rodas5 on Chebyshev nodes), a shapeflow method of the continuum-error part.
 SPECTRAL = "rodas5-spectral"
 SHAPEFLOW = ("rodas5", "rodas4", "ros34pw2", "ros34pw3", SPECTRAL)
-#: The spectral scheme's N and tolerances (full run; --quick: the first three N, rtol 1e-6, 1e-8, 1e-10 too).
-SPECTRAL_NS = (12, 16, 20, 24)
-SPECTRAL_RTOLS = (1e-6, 1e-8, 1e-10)
+#: The spectral scheme's N and tolerances (full run; --quick: the first three N at the first rtol). Its
+#: time error at rtol 1e-6 is already below its spatial error at these N (measured: the errors
+#: against the continuum did not change from rtol 1e-6 to 1e-10); tighter tolerances only cost
+#: (the limit cycle takes 70 000 steps at rtol 1e-10).
+SPECTRAL_NS = (12, 16, 20, 24, 28)
+SPECTRAL_RTOLS = (1e-6, 1e-7)
 
 
 @dataclass(frozen=True)
@@ -569,7 +574,7 @@ def main() -> None:
     rtols = (1e-4, 1e-6) if quick else (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
     repeats = args.repeats or (1 if quick else 3)
     solvers = tuple(s for s in SOLVERS if s != SPECTRAL and not (quick and s == "scipy-radau"))
-    spectral_ns = SPECTRAL_NS[:3] if quick else SPECTRAL_NS
+    spectral_ns, spectral_rtols = (SPECTRAL_NS[:3], SPECTRAL_RTOLS[:1]) if quick else (SPECTRAL_NS, SPECTRAL_RTOLS)
     ns = (50, 100, 200) if quick else (100, 200, 400)
     cross = ("cvode-bdf-band",) if quick else ("rodas4", "cvode-bdf-band")
     rtol_ref, rtol_n = (1e-10, 1e-8) if quick else (1e-11, 1e-10)
@@ -583,7 +588,7 @@ def main() -> None:
                     "load": "shared with other busy sessions (timings indicative; ratios from interleaved runs)"},
         "settings": {"N": N, "rtols": list(rtols), "atol_per_rtol": ATOL_PER_RTOL, "rtol_reference": rtol_ref, "rtol_richardson": rtol_n,
                      "cross_checks": list(cross), "N_richardson": list(ns), "extra_N_total_error": [n for n, _ in total_sweeps],
-                     "spectral_N": list(spectral_ns), "spectral_rtols": list(SPECTRAL_RTOLS),
+                     "spectral_N": list(spectral_ns), "spectral_rtols": list(spectral_rtols),
                      "repeats": repeats, "solvers": list(solvers), "quick": quick},
         "command": "python benchmarks/bench_work_precision.py" + (" --quick" if quick else ""),
         "kernels": kernel_costs(sf.Params.preset("limit-cycle"), sf.Grid(N)),
@@ -601,7 +606,7 @@ def main() -> None:
         for n, extra in total_sweeps:
             points += sweep(case, n, solvers, extra, repeats)
         for n in spectral_ns:
-            points += sweep(case, n, (SPECTRAL,), SPECTRAL_RTOLS, repeats, "spectral")
+            points += sweep(case, n, (SPECTRAL,), spectral_rtols, repeats, "spectral")
         add_errors(points, refs)
         results["references"] |= {f"{name} {k}": r for k, r in refs.items()}
         for k in case.observables:
