@@ -37,7 +37,7 @@ measured.
 Writes ``benchmarks/results/work_precision.json`` and ``work_precision.png``. Usage::
 
     python benchmarks/bench_work_precision.py            # full: ~12 min on 2 shared cores, and ~8 more (estimated) for the spectral points
-    python benchmarks/bench_work_precision.py --quick    # ~2 min: rtol 1e-4, 1e-6; one repeat; no scipy Radau
+    python benchmarks/bench_work_precision.py --quick    # ~3 min: rtol 1e-4, 1e-6; one repeat; no scipy Radau
 """
 
 from __future__ import annotations

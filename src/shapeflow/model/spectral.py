@@ -92,6 +92,21 @@ def _node(y, j, n):
     return y[b], y[b + 1], y[b + 2], y[b + 3], y[b + 4], y[b + 5]
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _derivative(D, j, A):
+    """(D A)[j] as a 6-tuple: row j of the derivative of the node values A (N+1, 6)."""
+    d0 = d1 = d2 = d3 = d4 = d5 = 0.0 * A[0, 0]
+    for k in range(D.shape[0]):
+        a = D[j, k]
+        d0 += a * A[k, 0]
+        d1 += a * A[k, 1]
+        d2 += a * A[k, 2]
+        d3 += a * A[k, 3]
+        d4 += a * A[k, 4]
+        d5 += a * A[k, 5]
+    return d0, d1, d2, d3, d4, d5
+
+
 @njit(cache=True, error_model="numpy")
 def node_velocities_into(y, coef, D, FM, V):
     """(v, Omega) on the N+1 nodes into V (N+1, 6); FM (N+1, 6): workspace (F, M on the nodes),
@@ -102,15 +117,7 @@ def node_velocities_into(y, coef, D, FM, V):
         FM[j, 0], FM[j, 1], FM[j, 2] = elastic_force(coef[KT1, j], coef[KT2, j], w0, w1, w2)
         FM[j, 3], FM[j, 4], FM[j, 5] = elastic_moment(coef[KR1, j], coef[KR2, j], p0, p1, p2)
     for j in range(n + 1):
-        d0 = d1 = d2 = d3 = d4 = d5 = 0.0 * FM[0, 0]
-        for k in range(n + 1):
-            a = D[j, k]
-            d0 += a * FM[k, 0]
-            d1 += a * FM[k, 1]
-            d2 += a * FM[k, 2]
-            d3 += a * FM[k, 3]
-            d4 += a * FM[k, 4]
-            d5 += a * FM[k, 5]
+        d0, d1, d2, d3, d4, d5 = _derivative(D, j, FM)
         w0, w1, w2, p0, p1, p2 = _node(y, j, n)
         P, F, M = (p0, p1, p2), (FM[j, 0], FM[j, 1], FM[j, 2]), (FM[j, 3], FM[j, 4], FM[j, 5])
         f1, f2 = active_density(coef[ALPHA, j], coef[EPS, j], p1, p2)
@@ -127,15 +134,7 @@ def rhs_into(y, coef, D, FM, V, out):
     node_velocities_into(y, coef, D, FM, V)
     n = D.shape[0] - 1
     for j in range(1, n):
-        d0 = d1 = d2 = d3 = d4 = d5 = 0.0 * V[0, 0]
-        for k in range(n + 1):
-            a = D[j, k]
-            d0 += a * V[k, 0]
-            d1 += a * V[k, 1]
-            d2 += a * V[k, 2]
-            d3 += a * V[k, 3]
-            d4 += a * V[k, 4]
-            d5 += a * V[k, 5]
+        d0, d1, d2, d3, d4, d5 = _derivative(D, j, V)
         b = 6 * (j - 1)
         P, H = (y[b + 3], y[b + 4], y[b + 5]), (1.0 + y[b], y[b + 1], y[b + 2])
         v, O = (V[j, 0], V[j, 1], V[j, 2]), (V[j, 3], V[j, 4], V[j, 5])
@@ -231,17 +230,6 @@ def jacobian_dense(params: Params, grid: Grid, y: np.ndarray | None = None) -> n
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def set_time(m, t):
-    rod_model.coef_at(t, m.coef, m.rows, m.knots, m.poly)
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def time_step(m):
-    """A 1e-4 of the knot spacing [T] (0: autonomous)."""
-    return 1e-4 * (m.knots[1] - m.knots[0]) if m.rows.shape[0] > 0 else 0.0
-
-
-@njit(cache=True, error_model="numpy", inline="always")
 def rhs(m, y, out):
     rhs_into(y, m.coef, m.D, m.FM, m.V, out)
 
@@ -281,7 +269,7 @@ def record(m, y, f, rec, q):
         shape_channels_into(y, f, m.chan_w, rec_g[q])
 
 
-interface.implement(
-    Spectral, set_time=set_time, time_step=time_step, rhs=rhs, jacobian=jacobian, jvp=jvp,
+interface.implement(  # set_time, time_step: the rod's (the same coefficient fields)
+    Spectral, set_time=rod_model.set_time, time_step=rod_model.time_step, rhs=rhs, jacobian=jacobian, jvp=jvp,
     jacobian_derivative=jacobian_derivative, record=record,
 )  # fmt: skip
