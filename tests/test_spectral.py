@@ -27,6 +27,7 @@ from shapeflow.numerics import linalg
 from shapeflow.numerics.stepping import SolverSettings
 from shapeflow.solve import stability
 from shapeflow.solve.integrate import tangent_flow
+from shapeflow.solve.simulate import resume
 
 ALPHA_C = 4.0 * np.pi**2
 #: Tight enough that the time-integration error of the U-shape speed (3e-16 relative at N = 16,
@@ -207,3 +208,23 @@ def test_cli_run_and_summary(tmp_path):
     assert result["speed_mean"] == pytest.approx(summary(ds)["speed_mean"], rel=1e-12)  # the same run: round-off
     bad = CliRunner().invoke(app, ["run", "--n", "16", "--discretisation", "spectral", "--left", "clamped", "--out", str(tmp_path / "x.nc")])
     assert bad.exit_code == 2 and "left" in bad.output
+
+
+def test_interrupted_spectral_run_resumes_exactly():
+    """A stop request at an output, then resume from the run file's Dataset: the same frames as the
+    uninterrupted run, bit for bit (the grid, discretisation included, comes back from the file)."""
+    grid, params = Grid(12, discretisation="spectral"), Params(alpha=50.0)
+    full = sf.simulate(params, 0.05, n_out=10, grid=grid)
+    outputs = []
+
+    def should_stop() -> str | None:
+        outputs.append(None)
+        return "enough" if len(outputs) > 5 else None
+
+    with pytest.raises(sf.SolverFailure, match="enough") as info:
+        sf.simulate(params, 0.05, n_out=10, grid=grid, should_stop=should_stop)
+    partial = info.value.dataset
+    assert partial.attrs["status"] == "interrupted"
+    resumed = resume(partial)
+    np.testing.assert_array_equal(resumed["Pi"].values, full["Pi"].values)
+    np.testing.assert_array_equal(resumed["u"].values, grid.u)
