@@ -21,6 +21,7 @@ from shapeflow.cli.main import app
 from shapeflow.io.runfile import load
 from shapeflow.model import spectral
 from shapeflow.model.chebyshev import Chebyshev
+from shapeflow.model.coefficients import CoefficientTable
 from shapeflow.model.grid import Grid
 from shapeflow.model.params import ParameterError, Params
 from shapeflow.numerics import linalg
@@ -56,15 +57,22 @@ def test_clenshaw_curtis_sum_of_the_derivative_is_the_end_difference(n):
 
 
 def test_jacobian_and_jvp_are_the_derivative_of_the_rhs():
-    """The complex-step Jacobian against central differences of the compiled rhs at a curved state."""
-    grid, params = Grid(16, discretisation="spectral"), Params(alpha=50.0, beta=3.0, eps=1.0)
+    """The analytic Jacobian against the complex-step jvp (exact to round-off: an independent route
+    through the compiled rhs) and against central differences, at a curved state with all activities."""
+    grid, params = Grid(16, discretisation="spectral"), Params(alpha=50.0, beta=3.0, delta=2.0, eps=1.0)
     y = 0.1 * np.random.default_rng(1).standard_normal(6 * (grid.n - 1))
     coef = params.coefficients(grid.n + 1)
     J = spectral.jacobian_dense(params, grid, y)
-    w = np.random.default_rng(2).standard_normal(y.size)
+    model = spectral.spectral(CoefficientTable(coef), grid, 0.0, params)
+    for seed in range(3):
+        w = np.random.default_rng(2 + seed).standard_normal(y.size)
+        jvp = np.empty(y.size)
+        spectral.jvp(model, y, w, jvp)
+        # round-off of the sums in J w (|J| ~ 1e9 from the stiff modes): measured 4e-16 of max |J w|
+        assert np.abs(J @ w - jvp).max() < 1e-13 * np.abs(jvp).max()
     e = 1e-6
     fd = (spectral.evaluate(y + e * w, coef, grid) - spectral.evaluate(y - e * w, coef, grid)) / (2 * e)
-    # central differences: O(e^2 |f'''|) + round-off eps |f| / e, measured 1e-11 of |fd|
+    # central differences: O(e^2 f''') + round-off eps |f| / e, measured 1e-11 of |fd|
     assert np.abs(J @ w - fd).max() < 1e-8 * np.abs(fd).max()
 
 

@@ -16,8 +16,9 @@ sum_j c_j (D v)_j = v(L) - v(0) exactly (D v is the exact derivative of a polyno
 integrated exactly by the rule), the discrete int dv/du du of the continuum.
 
 The Jacobian is dense, one block of 6 (N-1) (the steppers' block solver is then a dense LU with
-partial pivoting, :mod:`shapeflow.numerics.linalg`), exact by complex steps through the compiled
-right-hand side, column by column; ``jvp`` is one complex step. Tangent vectors (J'(y)[w]) are not
+partial pivoting, :mod:`shapeflow.numerics.linalg`), analytic (:func:`jacobian_into`; the FV
+kernels' local 6 x 6 derivatives of :mod:`shapeflow.model.dynamics`); ``jvp`` is one complex step
+through the compiled right-hand side. Tangent vectors (J'(y)[w]) are not
 provided: :func:`jacobian_derivative` raises.
 """
 
@@ -46,6 +47,9 @@ from shapeflow.model.dynamics import (
     KT1,
     KT2,
     PT,
+    _direct_terms,
+    _hat,
+    _midpoint_block,
     shape_channel_weights,
     shape_channels_into,
 )
@@ -142,19 +146,61 @@ def rhs_into(y, coef, D, FM, V, out):
         out[b + 3], out[b + 4], out[b + 5] = curvature_rate((d3, d4, d5), P, O)
 
 
+#: Coefficient rows of the six velocity components' drags and of the six fields' stiffnesses.
+DRAG_ROWS = (GTP, GT, GT, GRP, GR, GR)
+STIFFNESS_ROWS = (KT1, KT2, KT2, KR1, KR2, KR2)
+
+
 @njit(cache=True, error_model="numpy")
-def jacobian_into(y, coef, D, FMc, Vc, yc, fc, J):
-    """The exact Jacobian d(dy/dt)/dy (n, n) into J by n complex steps (FMc, Vc (N+1, 6), yc, fc
-    (n,): complex workspaces)."""
-    n = y.shape[0]
-    for j in range(n):
-        yc[j] = y[j]
-    for c in range(n):
-        yc[c] = complex(y[c], STEP)
-        rhs_into(yc, coef, D, FMc, Vc, fc)
-        yc[c] = y[c]
-        for r in range(n):
-            J[r, c] = fc[r].imag / STEP
+def jacobian_into(y, coef, D, FM, V, A, E, C, J):
+    """The exact Jacobian d(dy/dt)/dy (n, n) into J, analytically. With V_j = g_j^-1 s_j (g_j the
+    drags at node j), ds_j/dy_k = D_jk K_k + delta_jk A_k (K the stiffnesses, A the local part) and
+    dy_i/dt = (D V)_i + b(y_i, V_i), C_i = db/dV_i:
+    J_ik = sum_j D_ij g_j^-1 D_jk K_k + D_ik (g_k^-1 A_k + C_i g_i^-1 K_k) + delta_ik (db/dy_i + C_i g_i^-1 A_i).
+    Workspaces: FM, V (N+1, 6), A (N+1, 6, 6), E (6, N+1, N+1), C (6, 6)."""
+    n = D.shape[0] - 1
+    node_velocities_into(y, coef, D, FM, V)
+    E[:, :, :] = 0.0
+    for a in range(6):
+        for i in range(1, n):
+            for j in range(n + 1):
+                t = D[i, j] / coef[DRAG_ROWS[a], j]
+                for k in range(1, n):
+                    E[a, i, k] += t * D[j, k]
+    ig = np.empty(6)
+    for k in range(1, n):
+        b = 6 * (k - 1)
+        P, H = (y[b + 3], y[b + 4], y[b + 5]), (1.0 + y[b], y[b + 1], y[b + 2])
+        F = elastic_force(coef[KT1, k], coef[KT2, k], y[b], y[b + 1], y[b + 2])
+        M = elastic_moment(coef[KR1, k], coef[KR2, k], y[b + 3], y[b + 4], y[b + 5])
+        for a in range(6):
+            ig[a] = 1.0 / coef[DRAG_ROWS[a], k]
+        _midpoint_block(P, F, M, H, coef, k, 0.0, 1.0, ig, A[k])  # sigma = 0: half the local part g^-1 A
+        A[k] *= 2.0
+    J[:, :] = 0.0
+    for i in range(1, n):
+        r = 6 * (i - 1)
+        C[:, :] = 0.0
+        _hat(y[r + 3], y[r + 4], y[r + 5], C, 0, 0, 1.0)  # d(Pi x v)/dv
+        _hat(1.0 + y[r], y[r + 1], y[r + 2], C, 0, 3, 1.0)  # d(h x Omega)/dOmega
+        _hat(y[r + 3], y[r + 4], y[r + 5], C, 3, 3, 1.0)  # d(Pi x Omega)/dOmega
+        for a in range(6):
+            ig[a] = 1.0 / coef[DRAG_ROWS[a], i]
+        for k in range(1, n):
+            c = 6 * (k - 1)
+            dik = D[i, k]
+            for a in range(6):
+                J[r + a, c + a] += E[a, i, k] * coef[STIFFNESS_ROWS[a], k]
+                for q in range(6):
+                    J[r + a, c + q] += dik * (A[k, a, q] + C[a, q] * ig[q] * coef[STIFFNESS_ROWS[q], k])
+        own = J[r : r + 6, r : r + 6]
+        _direct_terms((V[i, 0], V[i, 1], V[i, 2]), (V[i, 3], V[i, 4], V[i, 5]), own)
+        for a in range(6):
+            for q in range(6):
+                t = 0.0
+                for p in range(6):
+                    t += C[a, p] * A[i, p, q]
+                own[a, q] += t
 
 
 class Spectral(NamedTuple):
@@ -171,7 +217,10 @@ class Spectral(NamedTuple):
     chan_w: np.ndarray
     FM: np.ndarray  # (N+1, 6) F, M on the nodes
     V: np.ndarray  # (N+1, 6) node velocities of the last rhs evaluation
-    FMc: np.ndarray  # complex copies of FM, V
+    A: np.ndarray  # (N+1, 6, 6) Jacobian workspaces (jacobian_into)
+    E: np.ndarray  # (6, N+1, N+1)
+    C: np.ndarray  # (6, 6)
+    FMc: np.ndarray  # complex copies of FM, V (jvp)
     Vc: np.ndarray
     yc: np.ndarray  # (n,) complex
     fc: np.ndarray  # (n,) complex
@@ -199,8 +248,8 @@ def spectral(table: CoefficientTable, grid: Grid, t: float, params: Params | Non
     c = np.complex128
     return Spectral(
         table.at(t), table.rows, table.knots, table.poly, differentiation(grid), chan_w, np.empty((n + 1, 6)),
-        np.empty((n + 1, 6)), np.empty((n + 1, 6), dtype=c), np.empty((n + 1, 6), dtype=c), np.empty(nu, dtype=c),
-        np.empty(nu, dtype=c),
+        np.empty((n + 1, 6)), np.empty((n + 1, 6, 6)), np.empty((6, n + 1, n + 1)), np.empty((6, 6)),
+        np.empty((n + 1, 6), dtype=c), np.empty((n + 1, 6), dtype=c), np.empty(nu, dtype=c), np.empty(nu, dtype=c),
     )  # fmt: skip
 
 
@@ -225,7 +274,7 @@ def jacobian_dense(params: Params, grid: Grid, y: np.ndarray | None = None) -> n
     y = np.zeros(6 * (grid.n - 1)) if y is None else np.ascontiguousarray(y, dtype=float)
     m = spectral(CoefficientTable(params.coefficients(grid.n + 1)), grid, 0.0, params, channels=False)
     J = np.empty((y.size, y.size))
-    jacobian_into(y, m.coef, m.D, m.FMc, m.Vc, m.yc, m.fc, J)
+    jacobian_into(y, m.coef, m.D, m.FM, m.V, m.A, m.E, m.C, J)
     return J
 
 
@@ -239,7 +288,7 @@ def jacobian(m, y, lower, diag, upper):
     """The one block diag[0] (n, n); lower, upper (1, n, n) are not used (zero)."""
     lower[0, :, :] = 0.0
     upper[0, :, :] = 0.0
-    jacobian_into(y, m.coef, m.D, m.FMc, m.Vc, m.yc, m.fc, diag[0])
+    jacobian_into(y, m.coef, m.D, m.FM, m.V, m.A, m.E, m.C, diag[0])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
