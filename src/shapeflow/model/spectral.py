@@ -280,6 +280,7 @@ def jacobian_dense(params: Params, grid: Grid, y: np.ndarray | None = None) -> n
 
 @njit(cache=True, error_model="numpy", inline="always")
 def rhs(m, y, out):
+    """out = dy/dt (6 (N-1),); m.V ends holding the node velocities (for :func:`record`)."""
     rhs_into(y, m.coef, m.D, m.FM, m.V, out)
 
 
@@ -304,6 +305,7 @@ def jvp(m, y, w, out):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def jacobian_derivative(m, y, w, Hl, Hd, Hu):
+    """Not available: tangent vectors are refused before a run (:func:`shapeflow.solve.integrate.tangent_flow`)."""
     raise NotImplementedError("tangent vectors (J'(y)[w]) are not available for the spectral discretisation")
 
 
