@@ -52,21 +52,22 @@ def test_default_start_in_shear_is_along_the_flow_and_does_not_tumble(tmp_path):
     assert np.abs(np.arctan2(e1[:, 1], e1[:, 0])).max() < 1e-2
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known bug (reported by h51): the flow is evaluated at the absolute lab position, so in planar "
-    "extension the rod's centre (x = L/2 at the start, unstable along x) runs away as exp(RATE t), |G x| grows "
-    "without bound and the step size collapses (the Jacobian leaves out the pose terms, which scale with |G x|); "
-    "the shape dynamics of a linear flow do not depend on the rod's position",
-)
 def test_default_rod_in_strong_extension_finishes(tmp_path):
     """``run --flow extension:150`` (the README's rate) with the default start: the rod lies along the
     stretching axis and only stretches by 150 / (8 kT) ~ 0.2%, a run as easy as the shear run
-    (285 steps to 0.5 T at N = 100). Measured: N = 20 exhausts 5000 steps at t = 0.049
-    (N = 100 took 1.18 million steps, 15 min and a 256 MB file to t = 0.08)."""
+    (285 steps to 0.5 T at N = 100). Before the flow was taken relative to the base (fields.first_cell),
+    N = 20 exhausted 5000 steps at t = 0.049 (N = 100: 1.18 million steps, 15 min and a 256 MB file to
+    t = 0.08): the centre, at x = L/2 on the unstable stretching axis, runs away as exp(RATE t), and the
+    step size fell with |G x|."""
     out = tmp_path / "ext.nc"
     done = shapeflow("run", "--flow", "extension:150", "--n", 20, "--t-end", 0.2, "--max-steps", 5000, "--out", out, "--quiet")
     assert done.returncode == 0, done.stderr
+    ds = load(out)
+    assert int(ds.attrs["stat_n_steps"]) < 2000  # measured 1000: the step (3.9e-4) resolves r0's exp(150 t) at rtol 1e-6
+    centre = ds["base_r"].values[:, 0] + 0.5  # the first cell's midpoint is dm/2 from u = 0: centre x ~ r0 + L/2
+    t = ds["t"].values
+    rate = np.polyfit(t[t > 0.05], np.log(centre[t > 0.05]), 1)[0]
+    assert rate == pytest.approx(150.0, rel=0.02)  # the centre leaves the stagnation point at the strain rate
 
 
 def test_seed_of_a_deterministic_run_is_refused(tmp_path):

@@ -83,9 +83,9 @@ def test_wrap_rotation_keeps_the_rotation():
 
 
 def _field_velocities(params: Params, grid: Grid, y: np.ndarray) -> np.ndarray:
-    """The fields' part of the midpoint velocities (N, 6): with the fields minus without."""
+    """The fields' part of the lab midpoint velocities (N, 6): with the fields minus without."""
     coef, V, V0 = params.coefficients(grid.n + 1), np.empty((grid.n, 6)), np.empty((grid.n, 6))
-    dynamics.midpoint_velocities(y, coef, grid.dm, end_table(params), V)
+    dynamics.midpoint_velocities(y, coef, grid.dm, end_table(params), V, True)
     dynamics.midpoint_velocities(Layout.of(grid, params).shape_part(y), coef, grid.dm, end_table(params)[:2].copy(), V0)
     return V - V0
 
@@ -308,7 +308,10 @@ def test_full_model_spectrum_and_simulations_at_the_threshold():
         sigma, vector, y = stability_flows.full_model_growth(params, grid)
         assert sigma == pytest.approx(stability_flows.leading_growth(factor * eta_c, 0.5), rel=0.03)
         y0 = y + 1e-4 * vector / np.abs(vector[6:]).max()
-        ds = sf.simulate(params, 0.06, n_out=12, grid=grid, y0=y0)
+        # The rod on the compressional axis is unstable to rotation (2BE ~ 275, a factor 1.5e7 over the
+        # run): at the default rtol the time-stepping error seeds it enough to dominate the decaying
+        # mode by t = 0.05 (measured: the amplitude turns up at 0.045); rtol 1e-8 keeps it below.
+        ds = sf.simulate(params, 0.06, n_out=12, grid=grid, y0=y0, settings=SolverSettings(rtol=1e-8, atol=1e-11, method="ros34pw2"))
         amplitude = np.sqrt((ds["Pi"].values[:, :, 1:] ** 2).sum(axis=(1, 2)))
         rate = np.polyfit(ds["t"].values[2:], np.log(amplitude[2:]), 1)[0]
         assert rate == pytest.approx(sigma, rel=0.02)

@@ -29,7 +29,16 @@ import scipy.sparse.linalg
 from numba import njit
 
 from shapeflow.model.ends import CLAMPED, DEAD, FREE, HINGED, Layout, end_table
-from shapeflow.model.fields import base_blocks, base_rate, exp_so3, field_terms, first_cell, has_fields, next_cell
+from shapeflow.model.fields import (
+    apply_t,
+    base_blocks,
+    base_rate,
+    exp_so3,
+    field_terms,
+    first_cell,
+    has_fields,
+    next_cell,
+)
 from shapeflow.model.grid import Grid
 from shapeflow.model.initial import shape_state
 from shapeflow.model.params import ROW, Params
@@ -158,12 +167,14 @@ def _node(y, j, n, coef, ends):
 
 
 @njit(cache=True, error_model="numpy")
-def midpoint_velocities(y, coef, dm, ends, V):
+def midpoint_velocities(y, coef, dm, ends, V, lab=False):
     """(v, Omega) on the N cell midpoints into V (N, 6); with lab-frame fields (:mod:`shapeflow.model.fields`)
-    the cells' poses are reconstructed along the way and the fields' terms added."""
+    the cells' poses are reconstructed along the way and the fields' terms added, the flow at the
+    positions relative to a free base (what the shape rates need) or, if ``lab``, at the lab
+    positions (the lab velocities, which add the uniform flow G r0 of the base)."""
     n = dm.shape[0]
     fields = has_fields(ends)
-    R, X = first_cell(y, _node(y, 0, n, coef, ends), _node(y, 1, n, coef, ends), dm[0], ends)
+    R, X = first_cell(y, _node(y, 0, n, coef, ends), _node(y, 1, n, coef, ends), dm[0], ends, lab)
     for k in range(n):
         wl0, wl1, wl2, pl0, pl1, pl2 = _node(y, k, n, coef, ends)
         wr0, wr1, wr2, pr0, pr1, pr2 = _node(y, k + 1, n, coef, ends)
@@ -196,6 +207,25 @@ def midpoint_velocities(y, coef, dm, ends, V):
             continue
         V[k, 0], V[k, 1], V[k, 2] = b0 * igTp, b1 * igT, b2 * igT
         V[k, 3], V[k, 4], V[k, 5] = c0 * igRp, c1 * igR, c2 * igR
+
+
+@njit(cache=True, error_model="numpy")
+def uniform_flow(y, coef, dm, ends, W):
+    """W (K, 3): the uniform flow R_k^T G r0 of a free base at r0 in the frames of the first K cells
+    (0 without a base frame), what the lab velocities add to :func:`midpoint_velocities`' relative ones."""
+    n = dm.shape[0]
+    W[:] = 0.0
+    if base_blocks(ends) == 0:
+        return
+    R, X = first_cell(y, _node(y, 0, n, coef, ends), _node(y, 1, n, coef, ends), dm[0], ends, False)
+    G = ends
+    u0 = G[2, 0] * y[0] + G[2, 1] * y[1] + G[2, 2] * y[2]
+    u1 = G[3, 0] * y[0] + G[3, 1] * y[1] + G[3, 2] * y[2]
+    u2 = G[4, 0] * y[0] + G[4, 1] * y[1] + G[4, 2] * y[2]
+    for k in range(W.shape[0]):
+        W[k, 0], W[k, 1], W[k, 2] = apply_t(R, u0, u1, u2)
+        if k < n - 1:
+            R, X = next_cell(R, X, _node(y, k + 1, n, coef, ends), 0.5 * dm[k], 0.5 * dm[k + 1])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -245,7 +275,7 @@ def rhs_from_velocities(y, coef, dm, dn, ends, V, out):
     n = dm.shape[0]
     lo = first_node(ends) - base_blocks(ends)  # node j's block is j - lo
     if base_blocks(ends) == 1:
-        (out[0], out[1], out[2]), (out[3], out[4], out[5]) = base_rate(y[3], y[4], y[5], _row(V, 0))
+        (out[0], out[1], out[2]), (out[3], out[4], out[5]) = base_rate(y, ends, _row(V, 0))
     for j in range(max(lo, 1), min(last_node(ends, n), n - 1) + 1):
         _node_rate(y, 6 * (j - lo), _row(V, j - 1), _row(V, j), 1.0 / dn[j - 1], out)
     for e in range(2):
@@ -405,9 +435,10 @@ def _dead_load_rows(y, b, coef, j, V, k, B, lower, diag, i):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _first_cell_fields(coef, ends, t0, t1, t2, x0, x1, x2):
-    """The fields' terms of cell 0's (v, Omega) (6-tuple) for a base frame (x, theta) (real or complex)."""
-    U, w, g = field_terms(exp_so3(t0, t1, t2), (x0, x1, x2), ends)
+def _first_cell_fields(coef, ends, t0, t1, t2):
+    """The fields' terms of cell 0's (v, Omega) (6-tuple) for a base frame rotation theta (real or
+    complex); the flow there is 0, the positions being relative to the base."""
+    U, w, g = field_terms(exp_so3(t0, t1, t2), (0.0 * t0, 0.0 * t0, 0.0 * t0), ends)
     igT, igTp = 2.0 / (coef[GT, 0] + coef[GT, 1]), 2.0 / (coef[GTP, 0] + coef[GTP, 1])
     return g[0] * igTp + U[0], g[1] * igT + U[1], g[2] * igT + U[2], w[0], w[1], w[2]
 
@@ -419,18 +450,22 @@ def _base_rows(y, coef, ends, V, B01, diag, upper):
     through the first cell's (v, Omega), whose derivative by node 1 is B01 (6, 6). The fields'
     dependence of the other cells on the pose is left out (docs/theory.md, "Flows and gravity")."""
     V0 = _row(V, 0)
-    own = _first_cell_fields(coef, ends, y[3], y[4], y[5], y[0], y[1], y[2])
+    own = _first_cell_fields(coef, ends, y[3], y[4], y[5])
+    s = np.empty(6, dtype=np.complex128)
     for c in range(6):
-        s = [complex(y[q], 1e-30 if q == c else 0.0) for q in range(6)]
-        moved = _first_cell_fields(coef, ends, s[3], s[4], s[5], s[0], s[1], s[2])
+        for q in range(6):
+            s[q] = complex(y[q], 1e-30 if q == c else 0.0)
+        moved = _first_cell_fields(coef, ends, s[3], s[4], s[5])
         Vc = (V0[0] - own[0] + moved[0], V0[1] - own[1] + moved[1], V0[2] - own[2] + moved[2],
               V0[3] - own[3] + moved[3], V0[4] - own[4] + moved[4], V0[5] - own[5] + moved[5])  # fmt: skip
-        dr, dt = base_rate(s[3], s[4], s[5], Vc)
+        dr, dt = base_rate(s, ends, Vc)
         for q in range(3):
             diag[q, c] = dr[q].imag * 1e30
             diag[3 + q, c] = dt[q].imag * 1e30
+    rotation = np.zeros(6)  # (0, theta): the rates' part linear in V0
+    rotation[3:] = y[3:6]
     for c in range(6):
-        dr, dt = base_rate(y[3], y[4], y[5], (B01[0, c], B01[1, c], B01[2, c], B01[3, c], B01[4, c], B01[5, c]))
+        dr, dt = base_rate(rotation, ends, (B01[0, c], B01[1, c], B01[2, c], B01[3, c], B01[4, c], B01[5, c]))
         for q in range(3):
             upper[q, c] = dr[q]
             upper[3 + q, c] = dt[q]
@@ -580,10 +615,6 @@ def straight_state(grid: Grid, params: Params | None = None) -> np.ndarray:
     y = np.zeros(layout.n_unknowns)
     if params is None or params.is_paper_rod:
         return y
-    from shapeflow.model.initial import (
-        shape_state,  # the dead load's tip state of the straight shape
-    )
-
     h = np.zeros((grid.n + 1, 3))
     h[:, 0] = 1.0
     y = shape_state(h, np.zeros((grid.n + 1, 3)), grid, params)  # with a dead load's tip state
@@ -637,7 +668,7 @@ def node_velocities(y: np.ndarray, coef: np.ndarray, grid: Grid, ends: np.ndarra
     ends' own (zero at a clamp, v = 0 at a hinge)."""
     ends = end_table() if ends is None else ends
     V = np.empty((grid.n, 6))
-    midpoint_velocities(np.ascontiguousarray(y, dtype=float), coef, grid.dm, ends, V)
+    midpoint_velocities(np.ascontiguousarray(y, dtype=float), coef, grid.dm, ends, V, True)
     V = _to_nodes(V, grid)
     for e, row in ((0, 0), (1, -1)):
         if ends[e, 0] in (CLAMPED, HINGED):

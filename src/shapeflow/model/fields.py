@@ -12,7 +12,9 @@ second order like the rest of the discretisation. With the drag relative to the 
 g (v - U) = D F + f + R^T g and g_R (Omega - w) = D M + h x F + m, the kernels add to the
 midpoint velocities U = R^T G x (the flow at the cell, frame components), R^T g / g (the
 sedimentation velocity) and w = R^T (curl u_inf) / 2 (the fluid's rotation, all three
-components). The base frame moves with the first cell, dr0/dt = R_0 v_0 and
+components). With a free base the positions x are relative to it (x_0 = 0): a linear flow's
+shape dynamics do not depend on where the rod is, and the uniform flow G r0 at the base only
+translates it. So the base frame moves with the first cell, dr0/dt = R_0 v_0 + G r0 and
 d theta/dt = J_r(theta)^{-1} Omega_0 (J_r the right Jacobian of exp on SO(3), singular only at
 |theta| = 2 pi: :func:`wrap_rotation` keeps |theta| <= pi between outputs).
 
@@ -101,12 +103,15 @@ def apply_t(R, a0, a1, a2):
 
 
 @njit(cache=True, error_model="numpy")
-def first_cell(y, node0, node1, dm0, ends):
+def first_cell(y, node0, node1, dm0, ends, lab):
     """Pose (R (9-tuple), x (3-tuple)) of cell 0 in the lab: the base frame's block of y, or, at a
     clamp at u = 0 (origin, identity), half a cell along from it with node 0's curvature
-    and the strain at the quarter point. node0, node1: (w, Pi) 6-tuples of nodes 0 and 1."""
+    and the strain at the quarter point. node0, node1: (w, Pi) 6-tuples of nodes 0 and 1. With a
+    base frame, x is r0 if ``lab`` and else 0: positions relative to the base, whose flow G r0 is
+    a uniform translation that moves the rod and leaves its shape alone (:func:`base_rate`)."""
     if base_blocks(ends) == 1:
-        return exp_so3(y[3], y[4], y[5]), (y[0], y[1], y[2])
+        x = (y[0], y[1], y[2]) if lab else (0.0 * y[0], 0.0 * y[1], 0.0 * y[2])
+        return exp_so3(y[3], y[4], y[5]), x
     s = 0.5 * dm0
     R = exp_so3(node0[3] * s, node0[4] * s, node0[5] * s)
     Rq = exp_so3(node0[3] * 0.5 * s, node0[4] * 0.5 * s, node0[5] * 0.5 * s)
@@ -139,11 +144,16 @@ def field_terms(R, x, ends):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def base_rate(t0, t1, t2, V0):
-    """Rates (dr0/dt, d theta/dt) (two 3-tuples) of the base frame's block (r0, theta) from the first
-    cell's (v, Omega) V0 (6 values, frame components): dr0/dt = R v, d theta/dt = J_r(theta)^{-1} Omega
-    (independent of r0)."""
-    return apply(exp_so3(t0, t1, t2), V0[0], V0[1], V0[2]), dexp_inv(t0, t1, t2, V0[3], V0[4], V0[5])
+def base_rate(y, ends, V0):
+    """Rates (dr0/dt, d theta/dt) (two 3-tuples) of the base frame's block (r0, theta) = y[:6] from the
+    first cell's (v, Omega) V0 (6 values, frame components; v relative to the flow at r0, the
+    positions being relative to the base): dr0/dt = R v + G r0, d theta/dt = J_r(theta)^{-1} Omega."""
+    G = ends
+    d0, d1, d2 = apply(exp_so3(y[3], y[4], y[5]), V0[0], V0[1], V0[2])
+    u0 = G[2, 0] * y[0] + G[2, 1] * y[1] + G[2, 2] * y[2]
+    u1 = G[3, 0] * y[0] + G[3, 1] * y[1] + G[3, 2] * y[2]
+    u2 = G[4, 0] * y[0] + G[4, 1] * y[1] + G[4, 2] * y[2]
+    return (d0 + u0, d1 + u1, d2 + u2), dexp_inv(y[3], y[4], y[5], V0[3], V0[4], V0[5])
 
 
 def wrap_rotation(theta: np.ndarray) -> bool:

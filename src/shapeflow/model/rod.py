@@ -23,6 +23,7 @@ from shapeflow.model.dynamics import (
     rhs_into,
     shape_channel_weights,
     shape_channels_into,
+    uniform_flow,
 )
 from shapeflow.model.ends import CLAMPED, FREE, Layout
 from shapeflow.model.grid import Grid
@@ -222,15 +223,18 @@ def jacobian_derivative(m, y, w, Hl, Hd, Hu):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def record(m, y, f, rec, q):
-    """rec = (V (M, 6), G (M, 2K)): (v, Omega) at u = 0 (from the midpoint velocities V of the
-    rhs evaluation of f; the end's own at a clamp (0) or hinge (v = 0)) and the shape channels
+    """rec = (V (M, 6), G (M, 2K)): the lab (v, Omega) at u = 0 (from the midpoint velocities V of the
+    rhs evaluation of f, with :func:`shapeflow.model.dynamics.uniform_flow`; the end's own at a clamp (0) or hinge (v = 0)) and the shape channels
     with rates."""
     rec_v, rec_g = rec
     dm, V = m.dm, m.V
     c_base = 0.5 * dm[0] / (0.5 * (dm[0] + dm[1]))  # linear extrapolation of midpoints 0, 1 to u = 0
     fixed = 0 if m.ends[0, 0] == FREE else (6 if m.ends[0, 0] == CLAMPED else 3)  # components held at 0
+    W = np.zeros((2, 3))
+    uniform_flow(y, m.coef, dm, m.ends, W)  # lab velocities: the base's uniform flow added
     for r in range(6):
-        rec_v[q, r] = 0.0 if r < fixed else V[0, r] - c_base * (V[1, r] - V[0, r])
+        v0, v1 = (V[0, r] + W[0, r], V[1, r] + W[1, r]) if r < 3 else (V[0, r], V[1, r])
+        rec_v[q, r] = 0.0 if r < fixed else v0 - c_base * (v1 - v0)
     if m.chan_w.shape[0] > 0:
         shape_channels_into(y, f, m.chan_w, rec_g[q])
 

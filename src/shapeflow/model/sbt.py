@@ -16,7 +16,9 @@ right-hand side (dQ/du = Q hat(Pi), dr/du = Q h: Cayley steps through the nodes,
 The state is the rod's, and the mobility depends on the shape alone (Euclidean-invariant). With a
 background flow or gravity (:mod:`shapeflow.model.fields`) the state starts with the base frame's
 block, the force density carries gravity, b + R^T g, and v_k adds the flow R_k^T G x_k at the
-cell's lab pose (:func:`cell_flow`); Omega is relative to the fluid's rotation, as for the local drag.
+cell's pose relative to the base (:func:`cell_flow`; the base's uniform flow G r0 moves the base
+frame, :func:`shapeflow.model.fields.base_rate`); Omega is relative to the fluid's rotation, as
+for the local drag.
 Rotation about the axis and the rotational drag stay local: the rotlet terms of SBT are
 O(aspect^2) smaller than the force terms for a slender rod.
 
@@ -53,6 +55,7 @@ from shapeflow.model.dynamics import (
     _to_nodes,
     midpoint_velocities,
     rhs_from_velocities,
+    uniform_flow,
 )
 from shapeflow.model.fields import field_terms, first_cell, has_fields, next_cell
 from shapeflow.model.grid import Grid
@@ -208,11 +211,11 @@ def mobility_apply(X, T, G, corr, wq, delta, U):
 
 @njit(cache=True, error_model="numpy")
 def cell_flow(y, coef, dm, ends, W):
-    """W (N, 3): the background flow R_k^T G x_k at the N midpoints (frame components), their lab
-    poses (R_k, x_k) marched from the base frame by :func:`shapeflow.model.fields.first_cell` and
+    """W (N, 3): the background flow R_k^T G x_k at the N midpoints (frame components), their
+    poses (R_k, x_k) relative to the base marched from the base frame by :func:`shapeflow.model.fields.first_cell` and
     :func:`shapeflow.model.fields.next_cell` as in :func:`shapeflow.model.dynamics.midpoint_velocities`."""
     n = dm.shape[0]
-    R, X = first_cell(y, _node(y, 0, n, coef, ends), _node(y, 1, n, coef, ends), dm[0], ends)
+    R, X = first_cell(y, _node(y, 0, n, coef, ends), _node(y, 1, n, coef, ends), dm[0], ends, False)
     for k in range(n):
         U, _, _ = field_terms(R, X, ends)
         W[k, 0], W[k, 1], W[k, 2] = U[0], U[1], U[2]
@@ -420,5 +423,7 @@ def node_velocities(y: np.ndarray, coef: np.ndarray, grid: Grid, params: Params)
     for the local drag: midpoint values averaged and extrapolated to the ends)."""
     m = slender(CoefficientTable(coef), grid, 0.0, params, channels=False)
     rate(m, y)
-    V = _to_nodes(m.rod.V, grid)
+    W = np.zeros((grid.n, 3))
+    uniform_flow(y, coef, grid.dm, m.rod.ends, W)  # lab velocities
+    V = _to_nodes(m.rod.V + np.pad(W, ((0, 0), (0, 3))), grid)
     return V[:, :3], V[:, 3:]
