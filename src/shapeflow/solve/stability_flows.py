@@ -162,7 +162,7 @@ def displacement_operator(mobility: Mobility, n: int = 100, axis: str = "in-plan
     The rod does not move; its force density on the fluid f = T' e_y solves M f = E s e_y (the
     tension T on the midpoints, 0 at the ends). A displacement X along the axis (x in-plane, z out
     of it) moves the nodes relative to the flow by M df + (dM) f: the transverse force density df of
-    :func:`_transverse_force`, and the mobility's change with the shape (central differences of
+    ``_transverse_force``, and the mobility's change with the shape (central differences of
     ``mobility`` in the node positions, ``step``) acting on f, which for a local drag is the
     anisotropy term (1/g_par - 1/g_perp) T' X'. So dX/dt = a E X + [M df + (dM) f]_axis (a = 1
     in-plane, 0 out of it): the bending part L0, and L1, linear in E through T and f.
