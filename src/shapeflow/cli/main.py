@@ -376,11 +376,6 @@ def run(
 
         if seed < 0:
             raise ParameterError(f"--seed {seed}: must be an integer >= 0")
-        if _given(ctx, ("seed",)) and ic == "paper" and temperature == 0.0:
-            raise ParameterError(
-                f"--seed {seed} has no effect: the run is deterministic (--temperature 0) from the paper's initial "
-                "condition; it needs --ic random or --temperature > 0"
-            )
         if not (math.isfinite(temperature) and temperature >= 0.0):
             raise ParameterError(f"--temperature {temperature}: must be finite and >= 0 (kB T in units of kR_perp/L)")
         if thermal_scheme is not None:
@@ -390,6 +385,11 @@ def run(
                 raise ParameterError(f"--thermal-scheme {thermal_scheme}: allowed: {', '.join(SCHEMES)}")
             if temperature == 0.0:
                 raise ParameterError("--thermal-scheme needs --temperature > 0 (the deterministic model has no thermal stepper)")
+        if _given(ctx, ("seed",)) and ic == "paper" and temperature == 0.0:
+            raise ParameterError(
+                f"--seed {seed} has no effect: the run is deterministic (--temperature 0) from the paper's initial "
+                "condition; it needs --ic random or --temperature > 0"
+            )
         activities = {"alpha": alpha, "beta": beta, "delta": delta, "eps": eps, "p": tangential_force}
         numbers, profiles = _split_activities(activities, profile or [])
         ends = {"left": left, "right": right, "tip_force": tip_force, "tip_torque": tip_torque, "tip_load": tip_load}
