@@ -46,7 +46,7 @@ from shapeflow.model.initial import paper
 from shapeflow.model.rod import StepRecord
 from shapeflow.numerics import rodas
 from shapeflow.numerics.stepping import SolverSettings
-from shapeflow.solve.integrate import _method
+from shapeflow.solve.integrate import _method, _workspace
 
 ASPECT = 0.01
 T_STRATEGY = 1e-3
@@ -79,12 +79,13 @@ def rosenbrock_approximate(n: int, ref: np.ndarray | None, t_end: float = T_STRA
     y = paper(grid, 1e-3, None)
     f = sbt.rate(m, y)
     stats, ctrl, t, h = np.zeros(rodas.N_STATS, dtype=np.int64), np.zeros(2), 0.0, 1e-6
+    lin = _workspace(y, grid)
     start = time.perf_counter()
     status = rodas.PAUSED
     while status == rodas.PAUSED and time.perf_counter() - start < WALL_LIMIT:
         status, t, h = rodas.advance(
             m, y, f, t, h, t_end, 1e-6, 1e-9, math.inf, 1e-14, 10**9, stats, ctrl, *StepRecord(0).buffers(),
-            np.empty((0, y.size)), False, 200, *_method(rodas.RODAS5),
+            np.empty((0, y.size)), False, 200, *_method(rodas.RODAS5, rodas.EVERY_STEP), *lin,
         )  # fmt: skip
     wall = time.perf_counter() - start
     return {
