@@ -145,7 +145,11 @@ def test_summary_of_an_active_thermal_run_reports_its_distributions(u_shape_20, 
     assert a["speed_mean"] == pytest.approx(a["speed_fit"], rel=0.02)
     assert a["speed_quantiles"][0] < a["speed_mean"] < a["speed_quantiles"][2]
     assert deterministic["kappa_bar"] < a["kappa_bar_mean"] < 1.2 * deterministic["kappa_bar"] and a["kappa_bar_std"] > 0
-    assert a["rotation_rate_mean"] > 0 and a["rotational_diffusion_trace"] > 0
+    # the U-shape translates without turning: its rotation samples over the lag are diffusion,
+    # so the rotation-rate distribution is refused with a note; the fits remain
+    assert a["rotation_rate_mean"] is None and "diffusion dominates" in a["rotation_rate_note"]
+    assert a["rotational_diffusion_trace"] > 0
+    assert a["rotation_rate_fit"] ** 2 * a["lag"] < thermal.MIN_LAG_CROSSOVERS * 2 * a["rotational_diffusion_trace"]
     text = _shapeflow("summary", str(path)).stdout  # the plain summary shows them too
     assert f"thermal.speed_mean  {a['speed_mean']:.6g}" in text
 
@@ -167,7 +171,9 @@ def test_thermal_hairpin_rotates_at_the_deterministic_rate():
     deterministic, (cold, warm) = _hairpin_rates(20, (1e-6, 0.005))
     for a in (warm["rotation_rate_fit"], warm["rotation_rate_mean"]):
         assert a == pytest.approx(cold["rotation_rate_fit"], rel=0.01)
-    assert warm["speed_mean"] < 0.01 * deterministic  # L/T, against the tip speed ~ rate L
+    # its centre of mass barely drifts: the speed distribution is diffusion, refused with a note
+    assert warm["speed_mean"] is None and "diffusion dominates" in warm["speed_note"]
+    assert warm["speed_fit"] < 0.01 * deterministic  # L/T, against the tip speed ~ rate L
     assert cold["rotation_rate_fit"] == pytest.approx(deterministic, rel=0.03)
 
 
@@ -197,3 +203,20 @@ def test_thermal_u_shape_speed_tends_to_the_deterministic_speed_as_the_temperatu
         assert abs(v.mean() - v0) < 3 * v.std(ddof=1) / 2
         rms[temperature] = np.sqrt(np.mean((v - v0) ** 2))
     assert rms[0.005] < rms[0.04] / 2
+
+
+@pytest.mark.parametrize(("temperature", "biased"), [(1.0, True), (0.1, False)])
+def test_summary_of_a_passive_thermal_run_gives_the_persistence_length_with_its_error(tmp_path, temperature, biased):
+    """A passive thermal run through the CLI with the default stepper: the summary gives l_p with
+    its block standard error and the equilibrium kR_perp / kB T beside it, and flags the default
+    stepper's known bias at l_p = L (below 5 L), not at 10 L."""
+    path = tmp_path / "p.nc"
+    run = _shapeflow("run", "--alpha", "0", "--temperature", str(temperature), "--n", "12", "--t-end", "0.1",
+                     "--n-out", "200", "--out", str(path))  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    s = json.loads(_shapeflow("summary", str(path), "--json").stdout)
+    assert s["persistence_length_expected"] == pytest.approx(1.0 / temperature, rel=1e-12)
+    assert 0.0 < s["persistence_length_error"] < 0.5 * s["persistence_length"]
+    assert ("persistence_length_note" in s) == biased
+    if biased:
+        assert "midpoint-redraw" in s["persistence_length_note"]

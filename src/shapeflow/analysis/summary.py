@@ -18,8 +18,11 @@ UNITS = {
     "dkappa_dt_mean": "1/(L T)", "solver_wall_s": "s", "com_speed": "L/T", "rotation_rate": "1/T",
     "end_to_end_distance": "L", "period": "T", "period_error": "T", "frame_period": "T",
     "frame_period_error": "T", "amplitude": "1/L^(1/2)", "com_velocity": "L/T", "angular_velocity": "1/T",
-    "persistence_length": "L",
+    "persistence_length": "L", "persistence_length_error": "L", "persistence_length_expected": "L",
 }  # fmt: skip
+
+#: Persistence length [L] below which the default thermal stepper's tangent correlation is biased.
+STRONG_NOISE_LP = 5.0
 
 #: Relative size below which a mean rate is round-off: |Omega| < ROUND_OFF (|v| / L + 1 / T).
 ROUND_OFF = 1e-9
@@ -100,8 +103,11 @@ def thermal_summary(ds: xr.Dataset) -> dict[str, object]:
     equipartition value with its standard error, {field: [ratio, error]}, over the saved frames
     after the first 20% (see :func:`shapeflow.analysis.thermal.equipartition`; None below 10 frames).
 
-    ``persistence_length`` [L]: for a passive rod (all activities 0, uniform grid), the fit of
-    the tangent correlation (:func:`shapeflow.analysis.thermal.run_persistence_length`), else None.
+    ``persistence_length`` [L] and ``persistence_length_error``: for a passive rod (all
+    activities 0, uniform grid), the fit of the tangent correlation and its block standard error
+    (:func:`shapeflow.analysis.thermal.run_persistence_length`), else None; with them
+    ``persistence_length_expected`` (kR_perp / kB T) and, where the stepper is biased there,
+    ``persistence_length_note``.
     ``thermal``: for an active rod, the distributions of speed, rotation rate and kappa_bar
     from the carried pose, over a lag of 100 diffusive crossover times, with the drift and
     diffusion fits (:func:`shapeflow.analysis.thermal.active_statistics`: ``lag``, ``speed_mean``,
@@ -144,16 +150,31 @@ def _thermal_statistics(ds: xr.Dataset) -> dict[str, object]:
     from shapeflow.analysis import thermal
 
     active = any(float(ds.attrs.get(f"param_{name}", 0.0)) != 0.0 for name in ACTIVITIES)
-    out: dict[str, object] = {"persistence_length": None, "thermal": None}
+    out: dict[str, object] = {"persistence_length": None, "persistence_length_error": None, "thermal": None}
     if active and "cell_position" not in ds:
         return out | {"thermal_stats_note": "this run file has no carried pose (written before it existed): no speed or rotation"}
     try:
         if active:
             out["thermal"] = thermal.active_statistics(ds)
         else:
-            out["persistence_length"] = thermal.run_persistence_length(ds)
+            out["persistence_length"], out["persistence_length_error"] = thermal.run_persistence_length(ds)
+            out |= _persistence_expectation(ds)
     except ParameterError as error:
         out["thermal_stats_note"] = str(error)
+    return out
+
+
+def _persistence_expectation(ds: xr.Dataset) -> dict[str, object]:
+    """``persistence_length_expected`` [L], the equilibrium kR_perp / kB T of a passive rod, and a
+    ``persistence_length_note`` where the run's stepper is known to be biased there (the default
+    ``shifted-euler`` below 5 L: docs/theory.md, "Thermal fluctuations")."""
+    expected = float(ds.attrs["param_kR_perp"]) / float(ds.attrs["param_temperature"])
+    out: dict[str, object] = {"persistence_length_expected": expected}
+    if ds.attrs.get("thermal_scheme") == "shifted-euler" and expected < STRONG_NOISE_LP * grid_of(ds).L:
+        out["persistence_length_note"] = (
+            f"the shifted-euler stepper's tangent correlation decays too fast at persistence lengths below "
+            f"{STRONG_NOISE_LP:g} L (14-34% measured): this l_p is biased low; rerun with --thermal-scheme midpoint-redraw"
+        )
     return out
 
 

@@ -119,6 +119,10 @@ BURN_IN = 0.2
 #: centre of mass's displacement fit: below tau_c diffusion dominates the displacement; at
 #: 100 tau_c the mean of |dr| / lag exceeds v by only ~ tau_c / (2 lag) = 0.5%.
 LAG_CROSSOVERS = 100.0
+#: The shortest lag, in crossover times, at which a distribution of |x(t + lag) - x(t)| / lag
+#: measures the drift (its mean exceeds it by ~ tau_c / (2 lag) = 5%); below it diffusion
+#: dominates the samples, which then say nothing of the speed or rotation rate.
+MIN_LAG_CROSSOVERS = 10.0
 #: Frame lags of the drift and diffusion fits (and the longest default lag of the samples).
 FIT_LAGS = 10
 #: Quantiles reported for each distribution.
@@ -145,10 +149,14 @@ def run_equipartition(ds: xr.Dataset, burn_in: float = BURN_IN) -> dict[str, tup
     return equipartition(mean_energy(energies, burn_in, blocks), grid_of(ds), temperature)
 
 
-def run_persistence_length(ds: xr.Dataset, burn_in: float = BURN_IN, max_frames: int = 400) -> float:
+def run_persistence_length(
+    ds: xr.Dataset, burn_in: float = BURN_IN, max_frames: int = 400, blocks: int = 10
+) -> tuple[float, float | None]:
     """l_p [L] of a thermal run's frames after ``burn_in`` (at most ``max_frames`` of them, evenly
-    picked): :func:`persistence_length` of :func:`tangent_correlation` up to half the rod.
-    Defined for a passive rod on a uniform grid (exp(-s / l_p) is its equilibrium law)."""
+    picked): :func:`persistence_length` of :func:`tangent_correlation` up to half the rod, and its
+    standard error from the l_p of ``blocks`` consecutive blocks of those frames (None below
+    4 frames a block). Defined for a passive rod on a uniform grid (exp(-s / l_p) is its
+    equilibrium law)."""
     from shapeflow.model.initial import pack
 
     grid = grid_of(ds)
@@ -158,7 +166,14 @@ def run_persistence_length(ds: xr.Dataset, burn_in: float = BURN_IN, max_frames:
     picked = np.unique(np.linspace(0, sel.sizes["t"] - 1, max_frames).round().astype(int))
     h, Pi = sel["h"].values[picked], sel["Pi"].values[picked]
     states = np.array([pack(h[k], Pi[k], grid) for k in range(picked.size)])
-    return persistence_length(tangent_correlation(states, grid, grid.n // 2), float(grid.dm[0]))
+
+    def fit(part: np.ndarray) -> float:
+        return persistence_length(tangent_correlation(part, grid, grid.n // 2), float(grid.dm[0]))
+
+    if len(states) < 4 * blocks:
+        return fit(states), None
+    parts = [fit(part) for part in np.array_split(states, blocks)]
+    return fit(states), float(np.std(parts, ddof=1) / np.sqrt(blocks))
 
 
 def rigid_path(ds: xr.Dataset, burn_in: float = BURN_IN) -> tuple[np.ndarray, np.ndarray, float]:
@@ -199,6 +214,19 @@ def _distribution(name: str, samples: np.ndarray) -> dict[str, object]:
             f"{name}_quantiles": [float(q) for q in np.quantile(samples, QUANTILES)]}  # fmt: skip
 
 
+def _drift_distribution(name: str, path: np.ndarray, s: int, dt: float, rate: float, b: float, unit: str) -> dict[str, object]:
+    """:func:`_distribution` of |path(t + s dt) - path(t)| / (s dt) for a path (m, 3) of fitted drift
+    ``rate`` and diffusion <|dx|^2> ~ b tau; its entries None, with ``{name}_note``, where the lag
+    is below :data:`MIN_LAG_CROSSOVERS` crossovers b / rate^2 (diffusion dominates the samples)."""
+    lag, crossover = s * dt, b / rate**2 if rate > 0.0 else math.inf
+    if lag < MIN_LAG_CROSSOVERS * crossover:
+        note = (f"diffusion dominates the displacement over the lag {lag:.3g} T (crossover {crossover:.3g} T; "
+                f"{MIN_LAG_CROSSOVERS:g} are needed): the {name} distribution is not resolved; the drift fit is "
+                f"{rate:.3g} {unit} (save frames further apart with --dt-out, or run longer)")  # fmt: skip
+        return dict.fromkeys((f"{name}_mean", f"{name}_std", f"{name}_quantiles")) | {f"{name}_note": note}
+    return _distribution(name, np.linalg.norm(path[s:] - path[:-s], axis=1) / lag)
+
+
 def active_statistics(ds: xr.Dataset, lag: float | None = None, burn_in: float = BURN_IN) -> dict[str, object]:
     """Speed, rotation rate and curvature of a thermal (active) run over its frames after
     ``burn_in`` (its stored v, Omega are the drift at noisy states, not velocities; these come
@@ -214,7 +242,10 @@ def active_statistics(ds: xr.Dataset, lag: float | None = None, burn_in: float =
     :data:`QUANTILES`) of the sliding samples over ``lag`` [T] (default: :data:`LAG_CROSSOVERS`
     crossovers, rounded to whole frames, within 1 and :data:`FIT_LAGS` frames): ``speed`` =
     |c(t + lag) - c(t)| / lag [L/T], ``rotation_rate`` = |theta(t + lag) - theta(t)| / lag [1/T],
-    and per frame ``kappa_bar`` = int kappa du [1] (the mean curvature times L). Also ``lag`` [T],
+    and per frame ``kappa_bar`` = int kappa du [1] (the mean curvature times L); the speed and
+    rotation entries are None, with ``speed_note`` / ``rotation_rate_note``, where the lag is below
+    :data:`MIN_LAG_CROSSOVERS` of their crossovers (a rod that does not swim or turn measurably:
+    its samples would be diffusion, |dx| / lag ~ sqrt(b / lag)). Also ``lag`` [T],
     ``frames``; the rotation entries are None, with ``rotation_note``, when the centreline turns
     more than :data:`MAX_FRAME_TURN` between frames (a nearly straight rod, or too few frames)."""
     t = ds["t"].values
@@ -234,11 +265,11 @@ def active_statistics(ds: xr.Dataset, lag: float | None = None, burn_in: float =
     kappa = _frames_after(ds, burn_in)["kappa"].values
     out: dict[str, object] = {"lag": s * dt, "frames": len(com), "speed_fit": v, "translational_diffusion": b / 6.0,
                               "crossover": crossover}  # fmt: skip
-    out |= _distribution("speed", np.linalg.norm(com[s:] - com[:-s], axis=1) / (s * dt))
+    out |= _drift_distribution("speed", com, s, dt, v, b, "L/T")
     if turn <= MAX_FRAME_TURN:
         omega, b_rot = displacement_fit(theta, dt, max_lag)
         out |= {"rotation_rate_fit": omega, "rotational_diffusion_trace": b_rot / 2.0}
-        out |= _distribution("rotation_rate", np.linalg.norm(theta[s:] - theta[:-s], axis=1) / (s * dt))
+        out |= _drift_distribution("rotation_rate", theta, s, dt, omega, b_rot, "1/T")
     else:
         out |= dict.fromkeys(("rotation_rate_fit", "rotational_diffusion_trace", "rotation_rate_mean", "rotation_rate_std", "rotation_rate_quantiles"))
         out["rotation_note"] = f"the centreline turns up to {turn:.3g} rad between frames: save more frames, or the rod is nearly straight"
