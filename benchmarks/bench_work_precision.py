@@ -29,10 +29,16 @@ factorisation (dgbtrf) plus one rhs.
 
 The spectral discretisation in u (``Grid(N, discretisation="spectral")``, Chebyshev collocation,
 :mod:`shapeflow.model.spectral`; rodas5 with its dense exact Jacobian) joins the continuum-error part
-as one of shapeflow's methods, ``rodas5-spectral``: N = 12 .. 28 at rtol 1e-6, 1e-7 (--quick: N = 12, 16,
-20 at rtol 1e-6), its error against the same continuum reference (its time error is not measured: no
-N = 100). Below ~3e-7 (--quick) or ~2e-8 (full run) that reference's own error, not the scheme's, is
-measured.
+as one of shapeflow's methods, ``rodas5-spectral``: N = 8 .. 28, each at the tolerances of
+:data:`SPECTRAL_LADDER` (--quick: :data:`SPECTRAL_LADDER_QUICK`), its error against the same
+continuum reference (its time error is not measured: no N = 100). Below ~3e-7 (--quick) or ~2e-8
+(full run) that reference's own error, not the scheme's, is measured.
+
+Where a solver of the second-order grid reaches no level of the continuum error within the
+benchmark's N, ``ratios`` also gives a lower bound of its time (``t_bound_<solver>``): its cheapest
+run at some N, times N_needed / N (the N that order 2 needs for the level, over that N; the cost
+of a step grows at least linearly with N and the steps that a tolerance needs do not fall with N),
+and the ratios against those bounds (``vs_best_other_bound``, ``vs_scipy_bdf_bound``: at least).
 
 Writes ``benchmarks/results/work_precision.json`` and ``work_precision.png``. Usage::
 
@@ -77,12 +83,17 @@ LEVELS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
 #: The spectral discretisation (rodas5 on Chebyshev nodes), a shapeflow method of the continuum-error part.
 SPECTRAL = "rodas5-spectral"
 SHAPEFLOW = ("rodas5", "rodas4", "ros34pw2", "ros34pw3", SPECTRAL)
-#: The spectral scheme's N and tolerances (full run; --quick: the first three N at the first rtol). Its
-#: time error at rtol 1e-6 is already below its spatial error at these N (measured: the errors
-#: against the continuum did not change from rtol 1e-6 to 1e-10); tighter tolerances only cost
-#: (the limit cycle takes 70 000 steps at rtol 1e-10).
-SPECTRAL_NS = (12, 16, 20, 24, 28)
-SPECTRAL_RTOLS = (1e-6, 1e-7)
+#: The spectral scheme's N, each with the tolerances that matter there (full run): its time error
+#: at rtol 1e-6 is already below its spatial error from N = 12 (measured: the errors against the
+#: continuum did not change from rtol 1e-6 to 1e-10; the limit cycle takes 70 000 steps at rtol
+#: 1e-10), and at N = 8, 10 (spatial errors ~1e-5 to 6e-3) the loose tolerances are the cheap way
+#: to 1e-3 and 1e-4.
+SPECTRAL_LADDER = (
+    (8, (1e-3, 1e-4)), (10, (1e-3, 1e-4, 1e-5)), (12, (1e-4, 1e-5, 1e-6)), (16, (1e-5, 1e-6, 1e-7)),
+    (20, (1e-6, 1e-7)), (24, (1e-6, 1e-7)), (28, (1e-6, 1e-7)),
+)  # fmt: skip
+#: --quick: a few of them.
+SPECTRAL_LADDER_QUICK = ((8, (1e-3,)), (12, (1e-6,)), (16, (1e-6,)), (20, (1e-6,)))
 
 
 @dataclass(frozen=True)
@@ -367,22 +378,39 @@ def envelope_time(errors: list[float], times: list[float], level: float) -> floa
     return math.exp(math.log(t0) + w * (math.log(t1) - math.log(t0)))
 
 
-def ratios(points: list[dict], observable: str, kind: str) -> dict[str, dict]:
+def time_bound(points: list[dict], n_needed: int) -> float | None:
+    """A lower bound of a second-order solver's time to a level that needs N = n_needed: the least
+    wall time of its points (any N, any tolerance) times n_needed / N (None without points)."""
+    bounds = [p["wall_s"] * n_needed / p["N"] for p in points if "wall_s" in p]
+    return min(bounds) if bounds else None
+
+
+def ratios(points: list[dict], observable: str, kind: str, n_needed: dict[str, int] | None = None) -> dict[str, dict]:
     """Per accuracy level: each solver's time to reach it (all its points, any N), shapeflow's best
-    method against the best of the others and against scipy BDF (None: a side never reached it)."""
+    method against the best of the others and against scipy BDF (None: a side never reached it).
+    With ``n_needed`` (level -> N that order 2 needs, for the continuum error), the others that did
+    not reach a level get :func:`time_bound` (``t_bound_<solver>``), and the ratios against the
+    reached times or those bounds, ``vs_best_other_bound`` and ``vs_scipy_bdf_bound`` (at least)."""
     key = f"{kind}.{observable}"
     out = {}
     for level in LEVELS:
-        t = {}
+        t, bound = {}, {}
         for s in dict.fromkeys(p["solver"] for p in points):
             ok = [p for p in points if p["solver"] == s and p.get(key) is not None]
             t[s] = envelope_time([max(p[key], 1e-16) for p in ok], [p["wall_s"] for p in ok], level)
+            if s not in SHAPEFLOW:
+                bound[s] = t[s] if t[s] is not None or n_needed is None else time_bound(ok, n_needed[f"{level:.0e}"])
         ours = [t[s] for s in SHAPEFLOW if t.get(s) is not None]
         others = [v for s, v in t.items() if s not in SHAPEFLOW and v is not None]
         best = min(ours) if ours else None
         row = {f"t_{s}": v for s, v in t.items()}
         row["vs_best_other"] = min(others) / best if best and others else None
         row["vs_scipy_bdf"] = t["scipy-bdf"] / best if best and t.get("scipy-bdf") else None
+        if n_needed is not None:
+            reached_or_bound = [v for v in bound.values() if v is not None]
+            row |= {f"t_bound_{s}": v for s, v in bound.items() if t[s] is None}
+            row["vs_best_other_bound"] = min(reached_or_bound) / best if best and reached_or_bound else None
+            row["vs_scipy_bdf_bound"] = bound["scipy-bdf"] / best if best and bound.get("scipy-bdf") else None
         out[f"{level:.0e}"] = row
     return out
 
@@ -574,7 +602,7 @@ def main() -> None:
     rtols = (1e-4, 1e-6) if quick else (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
     repeats = args.repeats or (1 if quick else 3)
     solvers = tuple(s for s in SOLVERS if s != SPECTRAL and not (quick and s == "scipy-radau"))
-    spectral_ns, spectral_rtols = (SPECTRAL_NS[:3], SPECTRAL_RTOLS[:1]) if quick else (SPECTRAL_NS, SPECTRAL_RTOLS)
+    ladder = SPECTRAL_LADDER_QUICK if quick else SPECTRAL_LADDER
     ns = (50, 100, 200) if quick else (100, 200, 400)
     cross = ("cvode-bdf-band",) if quick else ("rodas4", "cvode-bdf-band")
     rtol_ref, rtol_n = (1e-10, 1e-8) if quick else (1e-11, 1e-10)
@@ -588,7 +616,7 @@ def main() -> None:
                     "load": "shared with other busy sessions (timings indicative; ratios from interleaved runs)"},
         "settings": {"N": N, "rtols": list(rtols), "atol_per_rtol": ATOL_PER_RTOL, "rtol_reference": rtol_ref, "rtol_richardson": rtol_n,
                      "cross_checks": list(cross), "N_richardson": list(ns), "extra_N_total_error": [n for n, _ in total_sweeps],
-                     "spectral_N": list(spectral_ns), "spectral_rtols": list(spectral_rtols),
+                     "spectral_ladder": [[n, list(r)] for n, r in ladder],
                      "repeats": repeats, "solvers": list(solvers), "quick": quick},
         "command": "python benchmarks/bench_work_precision.py" + (" --quick" if quick else ""),
         "kernels": kernel_costs(sf.Params.preset("limit-cycle"), sf.Grid(N)),
@@ -605,13 +633,14 @@ def main() -> None:
         points = sweep(case, N, solvers, rtols, repeats)
         for n, extra in total_sweeps:
             points += sweep(case, n, solvers, extra, repeats)
-        for n in spectral_ns:
+        for n, spectral_rtols in ladder:
             points += sweep(case, n, (SPECTRAL,), spectral_rtols, repeats, "spectral")
         add_errors(points, refs)
         results["references"] |= {f"{name} {k}": r for k, r in refs.items()}
         for k in case.observables:
             for kind in ("time_error", "total_error"):
-                for level, row in ratios(points, k, kind).items():
+                n_needed = {f"{lv:.0e}": refs[k][f"N_needed.{lv:.0e}"] for lv in LEVELS} if kind == "total_error" else None
+                for level, row in ratios(points, k, kind, n_needed).items():
                     results["ratios"][f"{name} {k} {kind} {level}"] = row
         for p in points:
             key = f"{name} {p['solver']} N={p['N']} rtol={p['rtol']:.0e}"
