@@ -43,6 +43,8 @@ DIVERGED = 1e6
 UNSTABLE_TOL = 1e-6
 #: Smallest cosine between consecutive tangents accepted (larger turns are retried with smaller steps).
 MIN_TANGENT_COSINE = 0.9
+#: Halvings of a fold's bracket along the branch before the fold is located on its chord.
+FOLD_HALVINGS = 4
 
 
 class Problem(Protocol):
@@ -291,15 +293,43 @@ class _Arclength:
         """Newton at fixed p."""
         return newton(lambda x: self.problem.residual(x, p), lambda x: self.problem.jacobian(x, p), x0, self.xtol).x
 
-    def fold_location(self, a: Point, b: Point) -> float:
-        """The parameter where t_p = 0 between two points with tangents of opposite t_p: brentq on
-        t_p(sigma) of the point of the branch on the hyperplane normal to the chord from ``a`` to
-        ``b`` at distance sigma along it (both ends are the points themselves, so that every
-        corrector starts between two converged points, not on a's tangent, which near a fold can
-        leave the branch's basin of convergence)."""
+    def _chord(self, a: Point, b: Point) -> tuple[float, np.ndarray, float]:
+        """Length d of the chord from a to b in the scaled norm, and its unit direction (cx, cp)."""
         cx, cp = b.x - a.x, b.p - a.p
         d = math.sqrt(self.dot(cx, cp, cx, cp))
-        cx, cp = cx / d, cp / d
+        return d, cx / d, cp / d
+
+    def _between(self, a: Point, b: Point) -> Point:
+        """A point of the branch between a and b (closer than the chord's length to both): the
+        chord's midpoint corrected on the hyperplane normal to the chord, or else the predictor of
+        a's tangent, or of b's backwards, over half the chord, corrected on the hyperplane normal
+        to that tangent. Raises the last ConvergenceError when none converges between them."""
+        d, cx, cp = self._chord(a, b)
+        tries = ((a.x + 0.5 * d * cx, a.p + 0.5 * d * cp, cx, cp), (a.x + 0.5 * d * a.tx, a.p + 0.5 * d * a.tp, a.tx, a.tp),
+                 (b.x - 0.5 * d * b.tx, b.p - 0.5 * d * b.tp, b.tx, b.tp))  # fmt: skip
+        failure = ConvergenceError(f"no point of the branch found between p = {a.p:.10g} and {b.p:.10g}", math.inf, "use a smaller continuation step")
+        for xp, pp, nx, npp in tries:
+            try:
+                x, p, _ = self._correct_on(xp, pp, nx, npp, MAX_ITER)
+            except ConvergenceError as error:
+                failure = error
+                continue
+            if max(self._chord(a, Point(x, p, a.tx, a.tp, 0))[0], self._chord(b, Point(x, p, b.tx, b.tp, 0))[0]) < d:
+                tx, tp, sign = self.tangent(x, p, (a.tx, a.tp))
+                return Point(x, p, tx, tp, sign)
+        raise failure
+
+    def fold_location(self, a: Point, b: Point) -> float:
+        """The parameter where t_p = 0 between two points with tangents of opposite t_p: the bracket
+        halved :data:`FOLD_HALVINGS` times along the branch (:meth:`_between`), then brentq on
+        t_p(sigma) of the point of the branch on the hyperplane normal to the chord from ``a`` to
+        ``b`` at distance sigma along it (both ends are the points themselves, so that every
+        corrector starts between two converged points; on a long chord across a fold a hyperplane
+        normal to it can touch the branch, where Newton converges only linearly)."""
+        for _ in range(FOLD_HALVINGS):
+            mid = self._between(a, b)
+            a, b = (mid, b) if mid.tp * a.tp > 0.0 else (a, mid)
+        d, cx, cp = self._chord(a, b)
         found: dict[str, float] = {}
 
         def tp_at(sigma: float) -> float:
