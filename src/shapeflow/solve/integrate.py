@@ -65,10 +65,10 @@ def _diagnosis(status: int, t: float, h: float, y: np.ndarray, f: np.ndarray, gr
 def _validity(y: np.ndarray, settings: SolverSettings, grid: Grid, first: int = 1) -> str | None:
     """A message if the strain |h - e1| exceeds ``settings.max_strain`` (outside the model's validity);
     y: the node blocks (without a base frame's block)."""
-    strain = y.reshape(-1, 6).copy()
-    strain[:, 3:] = 0.0  # only the strain fields h - e1 count
-    if np.all(np.abs(strain) <= settings.max_strain):
+    if np.max(np.abs(y.reshape(-1, 6)[:, :3])) <= settings.max_strain:  # only the strain fields h - e1 count (NaN: not <=)
         return None
+    strain = y.reshape(-1, 6).copy()
+    strain[:, 3:] = 0.0
     return f"the state left the model's validity (strain |h - e1| > max_strain={settings.max_strain:g}): {_worst(strain.reshape(-1), grid, first)}"
 
 
