@@ -5,8 +5,10 @@ at small N where a default run would be slow."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -96,3 +98,25 @@ def test_extending_a_reconstructed_run_keeps_its_reconstruction(tmp_path):
     w = Grid(10).weights
     centre = np.einsum("tuk,u->tk", ds["r"].values, w) / w.sum()
     np.testing.assert_allclose(centre[8] - centre[4], [0.0, -0.01, 0.0], atol=1e-7)
+
+
+def _thermal_run(tmp_path) -> Path:
+    """A short active thermal run (alpha = 50, kB T = 0.01, N = 10, 50 frames; ~3 s) with the carried pose."""
+    out = tmp_path / "thermal.nc"
+    done = shapeflow("run", "--temperature", 0.01, "--seed", 1, "--alpha", 50, "--n", 10, "--t-end", 0.005, "--n-out", 50, "--out", out, "--quiet")
+    assert done.returncode == 0, done.stderr
+    return out
+
+
+def test_plain_summary_of_a_thermal_run_is_one_aligned_table(tmp_path):
+    """``summary`` of an active thermal run printed the ``thermal.*`` keys (up to 34 characters) past the
+    22-character key column, so their values started at other columns than the rest, lists came out with
+    17 digits and no units: now one column for every key, floats in lists to 6 digits, and the units."""
+    done = shapeflow("summary", _thermal_run(tmp_path))
+    assert done.returncode == 0, done.stderr
+    lines = [line for line in done.stdout.splitlines() if line.strip()]
+    starts = {line.index(line.split()[0]) + len(line.split()[0]) for line in lines}  # where each key ends
+    assert len(starts) == 1, done.stdout
+    rows = {line.split()[0]: line.split(None, 1)[1] for line in lines}
+    assert rows["thermal.translational_diffusion"].endswith(" L^2/T") and rows["temperature"] == "0.01 kR_perp/L"
+    assert re.fullmatch(r"\[[-+.e\d]{1,11}, [-+.e\d]{1,11}, [-+.e\d]{1,11}\] L/T", rows["thermal.speed_quantiles"]), rows

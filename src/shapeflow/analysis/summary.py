@@ -19,6 +19,14 @@ UNITS = {
     "end_to_end_distance": "L", "period": "T", "period_error": "T", "frame_period": "T",
     "frame_period_error": "T", "amplitude": "1/L^(1/2)", "com_velocity": "L/T", "angular_velocity": "1/T",
     "persistence_length": "L", "persistence_length_error": "L", "persistence_length_expected": "L",
+    "temperature": "kR_perp/L",
+}  # fmt: skip
+#: Units of the active thermal run's statistics (the ``thermal`` entry; :func:`shapeflow.analysis.thermal.active_statistics`).
+THERMAL_UNITS = {
+    "lag": "T", "speed_fit": "L/T", "translational_diffusion": "L^2/T", "crossover": "T", "speed_mean": "L/T",
+    "speed_std": "L/T", "speed_quantiles": "L/T", "rotation_rate_fit": "1/T", "rotational_diffusion_trace": "1/T",
+    "rotation_rate_mean": "1/T", "rotation_rate_std": "1/T", "rotation_rate_quantiles": "1/T", "kappa_bar_mean": "1",
+    "kappa_bar_std": "1", "kappa_bar_quantiles": "1",
 }  # fmt: skip
 
 #: Persistence length [L] below which the default thermal stepper's tangent correlation is biased.

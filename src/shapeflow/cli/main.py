@@ -466,7 +466,7 @@ def summary(
 ) -> None:
     """Print the observables of a run (speed, rotation, curvature, solver cost, attractor); the
     progress of a long computation (the Lyapunov run) goes to stderr, one line every 0.25 T."""
-    from shapeflow.analysis.summary import UNITS, extended_summary
+    from shapeflow.analysis.summary import THERMAL_UNITS, UNITS, extended_summary
     from shapeflow.io.runfile import load
 
     if not quiet:
@@ -481,19 +481,23 @@ def summary(
     if as_json:
         typer.echo(json.dumps(result))
         return
-    for key, value in result.items():
-        if not isinstance(value, dict):
-            _echo_value(key, value, f" {UNITS[key]}" if key in UNITS and value is not None else "")
-    for key in ("lyapunov", "lyapunov_spectrum", "floquet", "equipartition"):
-        if isinstance(result.get(key), dict):
-            typer.echo(f"{key:>22}  {_describe(key, result[key])}")
-    for key, value in (result.get("thermal") or {}).items():  # an active thermal run's statistics
-        _echo_value(f"thermal.{key}", value)
+    rows = [(key, _shown(value, UNITS.get(key))) for key, value in result.items() if not isinstance(value, dict)]
+    rows += [(key, _describe(key, result[key])) for key in ("lyapunov", "lyapunov_spectrum", "floquet", "equipartition") if isinstance(result.get(key), dict)]
+    rows += [(f"thermal.{key}", _shown(value, THERMAL_UNITS.get(key))) for key, value in (result.get("thermal") or {}).items()]  # an active thermal run's statistics
+    width = max(len(key) for key, _ in rows)  # one column for every key, the longest (thermal.*) included
+    for key, text in rows:
+        typer.echo(f"{key:>{width}}  {text}")
 
 
-def _echo_value(key: str, value: object, unit: str = "") -> None:
-    """One line of the plain-text summary: the key right-aligned, a float to 6 digits."""
-    typer.echo(f"{key:>22}  {value:.6g}{unit}" if isinstance(value, float) else f"{key:>22}  {value}{unit}")
+def _shown(value: object, unit: str | None = None) -> str:
+    """A value of the plain-text summary: floats (alone or in a list) to 6 digits, then the unit (none for None)."""
+    if isinstance(value, float):
+        text = f"{value:.6g}"
+    elif isinstance(value, list) and value and all(isinstance(x, float) for x in value):
+        text = "[" + ", ".join(f"{x:.6g}" for x in value) + "]"
+    else:
+        text = f"{value}"
+    return text if unit is None or value is None else f"{text} {unit}"
 
 
 def _progress_lines_on_stderr() -> None:
