@@ -120,3 +120,19 @@ def test_plain_summary_of_a_thermal_run_is_one_aligned_table(tmp_path):
     rows = {line.split()[0]: line.split(None, 1)[1] for line in lines}
     assert rows["thermal.translational_diffusion"].endswith(" L^2/T") and rows["temperature"] == "0.01 kR_perp/L"
     assert re.fullmatch(r"\[[-+.e\d]{1,11}, [-+.e\d]{1,11}, [-+.e\d]{1,11}\] L/T", rows["thermal.speed_quantiles"]), rows
+
+
+def test_run_and_drag_check_the_aspect_ratio_alike(tmp_path):
+    """``drag --aspect`` accepted (0, 0.5) with its own message, ``run --aspect`` [1e-6, 0.1] naming
+    "parameter aspect" (not the option); ``run --hydro local --aspect 0.01`` (the default's value) ran
+    while ``drag`` refused it. Now one check: the same range, the same message naming --aspect."""
+    out = tmp_path / "x.nc"
+    refusals = [shapeflow("drag", "--aspect", "0.2", "--json"), shapeflow("run", "--hydro", "sbt", "--aspect", "0.2", "--out", out)]
+    refusals.append(shapeflow("drag", "--aspect", "1e-07", "--json"))  # below run's range: drag printed numbers
+    assert [done.returncode for done in refusals] == [2, 2, 2] and refusals[0].stderr == refusals[1].stderr, refusals
+    for done, value in zip(refusals, ("0.2", "0.2", "1e-07")):
+        assert done.stderr.startswith(f"error: --aspect {value}: ") and "[1e-06, 0.1]" in done.stderr and not done.stdout
+        assert "Traceback" not in done.stderr
+    local = shapeflow("run", "--aspect", "0.01", "--out", out)  # drag --hydro local --aspect 0.01: test_drag_local_refuses_...
+    assert local.returncode == 2 and local.stderr.startswith("error: --aspect: only with --hydro sbt")
+    assert not out.exists()

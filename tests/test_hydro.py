@@ -231,5 +231,5 @@ def test_cli_drag_refuses_bad_input(args, word):
 
 def test_cli_drag_refusal_in_a_subprocess():
     done = _drag("--aspect", "-1")
-    assert done.returncode == 2 and "--aspect" in done.stderr and "(0, 0.5)" in done.stderr
+    assert done.returncode == 2 and "--aspect" in done.stderr and "[1e-06, 0.1]" in done.stderr  # run --aspect's range
     assert "Traceback" not in done.stderr and done.stdout == ""

@@ -102,3 +102,25 @@ SIGNS = {
     "delta": "m = e1 x (delta Pi + ...); negative values are physical (the opposite handedness) and accepted",
     "eps": "f = ... + eps e1 x (Pi x e1); negative values are physical (the opposite handedness) and accepted",
 }
+
+
+#: The options of the slender-body drag: they mean nothing to the local drag.
+SBT_OPTIONS = ("aspect", "radius_profile")
+
+
+def check_drag_law(ctx: typer.Context, hydro: str | None, aspect: float | None) -> None:
+    """The one check of the slender-body options of ``run`` and ``drag`` (ParameterError, exit 2,
+    naming the option): --aspect in :data:`shapeflow.model.params.ASPECT_RANGE`
+    (:func:`~shapeflow.model.params.check_aspect`, the check of ``Params.aspect``), and --aspect or
+    --radius-profile given on the command line only with --hydro sbt. None: not given."""
+    from shapeflow.model.params import ParameterError, check_aspect
+
+    if aspect is not None:
+        check_aspect(aspect, "--aspect")
+    given = [name for name in SBT_OPTIONS if ctx.get_parameter_source(name).name != "DEFAULT"]
+    if given and hydro != "sbt":
+        options = ", ".join(f"--{name.replace('_', '-')}" for name in given)
+        raise ParameterError(
+            f"{options}: only with --hydro sbt (hydro='sbt', the slender-body drag; the local drag has no radius; "
+            "allowed: leave them out)"
+        )

@@ -8,7 +8,8 @@ from typing import Annotated
 
 import typer
 
-from shapeflow.cli.common import refuse_bad_input
+from shapeflow.cli.common import check_drag_law, refuse_bad_input
+from shapeflow.model.params import ASPECT_RANGE
 
 KEYS = ("translation_parallel", "translation_perpendicular", "rotation_perpendicular", "drag_ratio")
 #: Drag laws: the model's local (resistive) drag or slender-body theory.
@@ -24,7 +25,8 @@ def _values(resistance) -> dict[str, float]:
 def drag(
     ctx: typer.Context,
     hydro: Annotated[str, typer.Option(help="Drag law: sbt (slender-body theory) or local (the model's drag gT).")] = "sbt",
-    aspect: Annotated[float, typer.Option(help="Aspect ratio eps = radius / length at the middle, in (0, 0.5).")] = 0.01,
+    aspect: Annotated[float, typer.Option(help="Aspect ratio eps = radius / length at the middle, in "
+                                                  f"[{ASPECT_RANGE[0]:g}, {ASPECT_RANGE[1]:g}] (as run --aspect).")] = 0.01,
     radius_profile: Annotated[
         str, typer.Option(help="Radius a(s): uniform (a = eps L) or spheroid (a = 2 eps sqrt(s (L - s))).")
     ] = "uniform",
@@ -34,31 +36,24 @@ def drag(
     """Print the resistance of the straight rigid rod: force per unit velocity along and across
     its axis [mu L] and torque per unit angular velocity about a perpendicular axis [mu L^3]
     (sbt; mu the viscosity), or the local drag's gT_par L, gT L, gT L^3 / 12 [gT L, gT L^3] (local)."""
-    import math
+    from shapeflow.model.params import RADIUS_PROFILES, ParameterError, Params
 
-    from shapeflow.model.hydro import (
+    if hydro not in HYDRO:
+        raise ParameterError(f"--hydro {hydro!r}: must be one of {', '.join(HYDRO)}")
+    if radius_profile not in RADIUS_PROFILES:
+        raise ParameterError(f"--radius-profile {radius_profile!r}: must be one of {', '.join(RADIUS_PROFILES)}")
+    check_drag_law(ctx, hydro, aspect)  # as ``run``'s: one range, one message
+    from shapeflow.model.hydro import (  # after the checks: a refusal does not wait for scipy
         N_MAX,
         N_MIN,
-        PROFILES,
         local_sbt,
         prolate_spheroid,
         rigid_resistance,
     )
-    from shapeflow.model.params import ParameterError, Params
 
-    if hydro not in HYDRO:
-        raise ParameterError(f"--hydro {hydro!r}: must be one of {', '.join(HYDRO)}")
-    if radius_profile not in PROFILES:
-        raise ParameterError(f"--radius-profile {radius_profile!r}: must be one of {', '.join(PROFILES)}")
-    if not (math.isfinite(aspect) and 0.0 < aspect < 0.5):
-        raise ParameterError(f"--aspect {aspect}: the aspect ratio radius/length must be in (0, 0.5)")
     if not N_MIN <= n <= N_MAX:
         raise ParameterError(f"--n {n}: the number of grid intervals must be in [{N_MIN}, {N_MAX}]")
     if hydro == "local":
-        given = [name for name in ("aspect", "radius_profile") if ctx.get_parameter_source(name).name != "DEFAULT"]
-        if given:
-            options = ", ".join(f"--{name.replace('_', '-')}" for name in given)
-            raise ParameterError(f"{options}: only with --hydro sbt (the local drag has no radius; allowed: leave them out)")
         params = Params()
         result: dict[str, object] = {
             "hydro": "local", "units": {"translation": "gT L", "rotation": "gT L^3"},

@@ -23,13 +23,14 @@ from shapeflow.cli.common import (
     EXIT_SOLVER,
     OVERWRITE_HELP,
     SIGNS,
+    check_drag_law,
     check_output,
     fail,
     parse_expression,
     refuse_bad_input,
 )
 from shapeflow.cli.defaults import FIELDS_METHOD, METHOD, PRESET_T_END, T_END
-from shapeflow.model.params import PRESETS, ParameterError
+from shapeflow.model.params import ASPECT_RANGE, PRESETS, ParameterError
 
 NUMBER_OR_EXPRESSION = "A number or an expression in u [L], t [T]."
 
@@ -222,7 +223,8 @@ HYDRO_HELP = {
     "hydro": "Drag law: local (the paper's resistive drag gT, gR) or sbt (slender-body theory for the translation, "
     "8 pi mu = gT (c + 1), c = 2 ln(1/aspect); rotation local); sbt needs free ends, no --temperature and no "
     "--drag-ratio [default: local].",
-    "aspect": "Aspect ratio radius/length at the middle of the rod, in [1e-06, 0.1]; needs --hydro sbt [default: 0.01].",
+    "aspect": f"Aspect ratio radius/length at the middle of the rod, in [{ASPECT_RANGE[0]:g}, {ASPECT_RANGE[1]:g}] (as drag "
+    "--aspect); needs --hydro sbt [default: 0.01].",
     "radius_profile": "Radius a(u) of --hydro sbt: uniform (a = aspect L) or spheroid (a = 2 aspect sqrt(u (L - u))) "
     "[default: uniform].",
 }
@@ -390,6 +392,7 @@ def run(
                 f"--seed {seed} has no effect: the run is deterministic (--temperature 0) from the paper's initial "
                 "condition; it needs --ic random or --temperature > 0"
             )
+        check_drag_law(ctx, hydro, aspect)  # as ``drag``'s: one range, one message
         activities = {"alpha": alpha, "beta": beta, "delta": delta, "eps": eps, "p": tangential_force}
         numbers, profiles = _split_activities(activities, profile or [])
         ends = {"left": left, "right": right, "tip_force": tip_force, "tip_torque": tip_torque, "tip_load": tip_load}

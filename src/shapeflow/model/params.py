@@ -160,9 +160,7 @@ class Params:
 
     def _check_hydro(self) -> None:
         """Refuse drag-law settings that do not go together (docs/theory.md, "Slender-body theory in the integrator")."""
-        lo, hi = ASPECT_RANGE
-        if not lo <= self.aspect <= hi:
-            raise ParameterError(f"parameter aspect={self.aspect}: the aspect ratio radius/length must be in [{lo:g}, {hi:g}]")
+        check_aspect(self.aspect)
         if self.hydro == "local":
             if self.aspect != 0.01 or self.radius_profile != "uniform":
                 raise ParameterError("aspect and radius_profile set the slender-body drag: they need hydro='sbt'")
@@ -276,6 +274,21 @@ HYDRO = ("local", "sbt")
 RADIUS_PROFILES = ("uniform", "spheroid")
 #: Allowed aspect ratios radius / length at the middle: slender (SBT's error is O(aspect^2)).
 ASPECT_RANGE = (1e-6, 0.1)
+
+
+def check_aspect(value: float, name: str = "aspect") -> float:
+    """``value`` if it is an allowed aspect ratio (:data:`ASPECT_RANGE`), else ParameterError naming
+    ``name`` (``--aspect`` on the command line) and the range: the one check of ``Params.aspect``,
+    ``shapeflow run --aspect`` and ``shapeflow drag --aspect``."""
+    lo, hi = ASPECT_RANGE
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise ParameterError(
+            f"{name} {value:g}: the aspect ratio radius/length must be in [{lo:g}, {hi:g}] "
+            "(a slender rod: slender-body theory's error is O(aspect^2))"
+        )
+    return value
+
+
 #: The drag-law fields, beyond the paper's model when not at their defaults.
 HYDRO_FIELDS = ("hydro", "aspect", "radius_profile")
 CHOICES.update(hydro=HYDRO, radius_profile=RADIUS_PROFILES)
