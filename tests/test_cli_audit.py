@@ -136,3 +136,15 @@ def test_run_and_drag_check_the_aspect_ratio_alike(tmp_path):
     local = shapeflow("run", "--aspect", "0.01", "--out", out)  # drag --hydro local --aspect 0.01: test_drag_local_refuses_...
     assert local.returncode == 2 and local.stderr.startswith("error: --aspect: only with --hydro sbt")
     assert not out.exists()
+
+
+def test_solver_options_that_the_stepper_ignores_are_refused(tmp_path):
+    """``run --hydro sbt --method rodas4`` ran scipy's BDF (the file said so, the option was dropped
+    silently), and ``run --temperature T --rtol/--atol/--method/--max-steps`` ran the fixed-step thermal
+    stepper whatever they said: now exit 2 naming them and what runs instead, nothing written."""
+    out = tmp_path / "x.nc"
+    sbt = shapeflow("run", "--hydro", "sbt", "--method", "rodas4", "--n", 10, "--t-end", 0.001, "--out", out, "--quiet")
+    assert sbt.returncode == 2 and sbt.stderr.startswith("error: --method: not used") and "BDF" in sbt.stderr
+    thermal = shapeflow("run", "--temperature", 0.01, "--rtol", 1e-3, "--max-steps", 10, "--n", 10, "--t-end", 0.001, "--out", out, "--quiet")
+    assert thermal.returncode == 2 and thermal.stderr.startswith("error: --rtol, --max-steps: not used") and "fixed steps" in thermal.stderr
+    assert "Traceback" not in sbt.stderr + thermal.stderr and not out.exists()

@@ -237,6 +237,31 @@ def _given(ctx: typer.Context, names: tuple[str, ...]) -> list[str]:
     return [name for name, source in sources.items() if source is not None and source.name != "DEFAULT"]
 
 
+#: Options of ``run`` that a stepper does not read: (the case, the options, what runs instead).
+UNUSED_BY = (
+    (
+        lambda params: params.temperature > 0.0, ("method", "rtol", "atol", "max_steps"),
+        "a thermal run (--temperature > 0) takes fixed steps, at most 1e-4 T and dividing the output interval, "
+        "with the --thermal-scheme stepper, without error control or a step budget",
+    ),
+    (
+        lambda params: params.hydro == "sbt", ("method",),
+        "--hydro sbt runs scipy's BDF with a dense difference Jacobian, as the mobility couples every node "
+        "(--rtol, --atol and --max-steps apply to it)",
+    ),
+)
+
+
+def _refuse_unused_solver_options(ctx: typer.Context, params) -> None:
+    """Refuse (ParameterError, exit 2) the solver options given on the command line that the run's
+    stepper would silently ignore (:data:`UNUSED_BY`), naming them and what runs instead."""
+    for applies, names, why in UNUSED_BY:
+        given = _given(ctx, names)
+        if given and applies(params):
+            options = ", ".join(_flag(name) for name in given)
+            raise ParameterError(f"{options}: not used by this run: {why}; leave {'it' if len(given) == 1 else 'them'} out")
+
+
 #: Most output intervals of a run (as :func:`shapeflow.numerics.stepping.output_times`).
 MAX_OUTPUTS = 10_000_000
 
@@ -302,7 +327,7 @@ def run(
         Optional[str], typer.Option(
             help="Time stepper: rodas5 (order 5), rodas4 (order 4), or the Rosenbrock-W methods ros34pw2 (order 3) and "
             f"ros34pw3 (order 4, 3 with an old Jacobian), which keep the Jacobian over steps [default: {METHOD}; "
-            f"{FIELDS_METHOD} with --flow or --gravity]."
+            f"{FIELDS_METHOD} with --flow or --gravity]; not with --hydro sbt (BDF) or --temperature > 0 (fixed steps)."
         )
     ] = None,
     t_end: Annotated[
@@ -402,6 +427,7 @@ def run(
         params = Params.preset(preset, **given) if preset else Params(**given)
         t_end = PRESET_T_END.get(preset, T_END) if t_end is None else t_end
         params = params.replace(temperature=temperature) if temperature > 0.0 else params
+        _refuse_unused_solver_options(ctx, params)
         grid = Grid(n=n, spacing=spacing, discretisation=discretisation)
         chosen = default_method(params.has_fields) if method is None else method
         settings = SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps, method=chosen)
