@@ -148,3 +148,21 @@ def test_solver_options_that_the_stepper_ignores_are_refused(tmp_path):
     thermal = shapeflow("run", "--temperature", 0.01, "--rtol", 1e-3, "--max-steps", 10, "--n", 10, "--t-end", 0.001, "--out", out, "--quiet")
     assert thermal.returncode == 2 and thermal.stderr.startswith("error: --rtol, --max-steps: not used") and "fixed steps" in thermal.stderr
     assert "Traceback" not in sbt.stderr + thermal.stderr and not out.exists()
+
+
+def test_reconstruction_of_a_thermal_run_follows_its_carried_pose(tmp_path):
+    """``reconstruct`` (and ``plot --kind rod-3d``, ``run --reconstruct``) of a thermal run stepped the
+    base in time from the stored v, Omega, which are the deterministic drift at noisy states: the rod
+    landed 11 L away (N = 10, 0.005 T) and ``plot`` warned of ~1e3 rad between frames. Now it is built
+    along u from the pose the run carries (cell_frame, cell_position), as the thermal statistics are."""
+    from shapeflow.analysis.thermal import midpoint_chain
+
+    run, out = _thermal_run(tmp_path), tmp_path / "r.nc"
+    done = shapeflow("reconstruct", run, "--out", out)
+    assert done.returncode == 0, done.stderr
+    ds = load(out)
+    r = ds["r"].values
+    chain, _ = midpoint_chain(ds)  # the cell midpoints of the scheme's own kinematics
+    # measured 8e-3 L (magnus4 along u from the nodes' noisy strains against the chain of cells)
+    np.testing.assert_allclose(0.5 * (r[:, 1:] + r[:, :-1]).mean(axis=1), chain.mean(axis=1), atol=0.02)
+    assert ds.attrs["reconstruction_V0"] == "the thermal run's carried pose (first cell)"

@@ -166,18 +166,30 @@ def along_u(
     return np.moveaxis(R, 0, 1), np.moveaxis(r, 0, 1)
 
 
+def carried_pose(ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray] | None:
+    """The lab pose (R (n_t, 3, 3), columns e_i; r (n_t, 3)) of the first cell's midpoint that the
+    solver carried with the state, or None: a run with a base frame (flows, gravity: ``base_theta``,
+    ``base_r``) or a thermal run (``cell_frame``, rows e_i, and ``cell_position``, whose stored v,
+    Omega are the drift at noisy states: stepping phi(t, 0) from them misses the noise)."""
+    if "base_theta" in ds:
+        return so3_exp(ds["base_theta"].values), ds["base_r"].values
+    if "cell_frame" in ds and "cell_position" in ds:
+        return np.swapaxes(ds["cell_frame"].transpose("t", "director", "xyz").values, 1, 2), ds["cell_position"].transpose("t", "xyz").values
+    return None
+
+
 def base_frame_pose(ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray]:
-    """phi(t, 0) (R (n_t, 3, 3), r (n_t, 3)) of a run whose state holds the base frame (flows,
-    gravity: ``base_r``, ``base_theta``, the first cell's midpoint pose): that pose moved back
-    half a cell, by exp of the strain at the quarter point (second order, as the model's kernels)."""
+    """phi(t, 0) (R (n_t, 3, 3), r (n_t, 3)) of a run that carries the first cell's midpoint pose
+    (:func:`carried_pose`: flows, gravity, thermal runs): that pose moved back half a cell, by exp of
+    the strain at the quarter point (second order, as the model's kernels)."""
     u = ds["u"].values
     dims = ("t", "u", "component")
     E = np.concatenate([ds["h"].transpose(*dims).values[:, :2], ds["Pi"].transpose(*dims).values[:, :2]], axis=-1)
     xi = (0.75 * E[:, 0] + 0.25 * E[:, 1]) * (0.5 * (u[1] - u[0]))
     dR, dr = se3_exp(xi)  # the half cell: phi(t, 0)^-1 phi(t, cell 0)
-    Rc = so3_exp(ds["base_theta"].values)
+    Rc, rc = carried_pose(ds)
     R0 = Rc @ np.swapaxes(dR, -1, -2)
-    return R0, ds["base_r"].values - np.einsum("tij,tj->ti", R0, dr)
+    return R0, rc - np.einsum("tij,tj->ti", R0, dr)
 
 
 def anchor(R: np.ndarray, r: np.ndarray, left: str = "free", right: str = "free") -> tuple[np.ndarray, np.ndarray]:
@@ -245,16 +257,19 @@ def reconstruct_dataset(
     spline through the solver's record of every accepted step, and the motion of u = 0 is
     stepped at those steps, so the motion between saved frames (the initial fast relaxation
     included) is resolved at the solver's own resolution. A clamped or hinged end of the run
-    is held where it starts (:func:`anchor`; attribute ``reconstruction_anchor``).
+    is held where it starts (:func:`anchor`; attribute ``reconstruction_anchor``). A run that
+    carries the first cell's lab pose (:func:`carried_pose`: flows, gravity, thermal runs) is
+    built along u from that pose at every frame instead, unless ``pose`` or ``V0`` is given.
     Needs at least two saved times.
     """
     if ds.sizes["t"] < 2:
         raise ParameterError("reconstruction needs at least two saved times")
     dims = ("t", "u", "component")
-    if "base_theta" in ds and pose is None and V0 is None:  # the solver's own lab pose
+    if carried_pose(ds) is not None and pose is None and V0 is None:  # the solver's own lab pose
         R, r = along_u(*base_frame_pose(ds), ds["u"].values, ds["h"].transpose(*dims).values, ds["Pi"].transpose(*dims).values, scheme)
         out = _with_rod(ds, R, r)
-        out.attrs.update(reconstruction_scheme=scheme, reconstruction_V0="the state's base frame (first cell)", reconstruction_anchor="none")
+        which = "the state's base frame (first cell)" if "base_theta" in ds else "the thermal run's carried pose (first cell)"
+        out.attrs.update(reconstruction_scheme=scheme, reconstruction_V0=which, reconstruction_anchor="none")
         return out
     pose = Pose() if pose is None else pose
     R, r = integrate_phi(

@@ -225,7 +225,7 @@ def with_rod(ds: xr.Dataset) -> xr.Dataset:
     saved times are too sparse for the rotation (more than pi/2 between frames)."""
     if "r" in ds and "frames" in ds:
         return ds
-    if frame_rotation(ds) > reconstruct.MAX_FRAME_ROTATION:
+    if reconstruct.carried_pose(ds) is None and frame_rotation(ds) > reconstruct.MAX_FRAME_ROTATION:  # stepped in t
         warnings.warn(
             f"the rod turns ~{frame_rotation(ds):.3g} rad between saved times: rerun with a finer output spacing "
             "(--n-out) to draw it in space faithfully",
