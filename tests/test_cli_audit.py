@@ -166,3 +166,13 @@ def test_reconstruction_of_a_thermal_run_follows_its_carried_pose(tmp_path):
     # measured 8e-3 L (magnus4 along u from the nodes' noisy strains against the chain of cells)
     np.testing.assert_allclose(0.5 * (r[:, 1:] + r[:, :-1]).mean(axis=1), chain.mean(axis=1), atol=0.02)
     assert ds.attrs["reconstruction_V0"] == "the thermal run's carried pose (first cell)"
+
+
+def test_sweep_does_not_offer_the_aspect_ratio_of_a_drag_it_cannot_choose(tmp_path):
+    """``sweep --param aspect=...`` was listed as allowed, but the sweep has no --hydro sbt: 0.01 (the
+    default) ran points on which it had no effect, any other value failed with "they need hydro='sbt'",
+    which no sweep option sets. Now refused by name, before any point, with the allowed names."""
+    store = tmp_path / "s.zarr"
+    done = shapeflow("sweep", "--store", store, "--param", "aspect=0.01", "--n", 10, "--t-end", 0.01, "--n-out", 20, "--workers", 0, "--quiet")
+    assert done.returncode == 2 and "--param 'aspect=0.01'" in done.stderr and "local drag" in done.stderr and "drag_ratio" in done.stderr
+    assert "Traceback" not in done.stderr and not store.exists()

@@ -17,7 +17,13 @@ from typing import Annotated
 
 import typer
 
-from shapeflow.cli.common import EXIT_SOLVER, OVERWRITE_HELP, check_output, fail, refuse_bad_input
+from shapeflow.cli.common import (
+    EXIT_SOLVER,
+    OVERWRITE_HELP,
+    check_output,
+    fail,
+    refuse_bad_input,
+)
 
 EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
 
@@ -192,15 +198,21 @@ def sweep(
 
 def _param_specs(items: list[str]) -> dict[str, str]:
     """--param NAME=SPEC items -> {name: spec}: numeric Params fields other than the activities and
-    the temperature (they have their own options), each once."""
-    from shapeflow.model.params import ACTIVITIES, ParameterError
+    the temperature (they have their own options), each once. Not the slender-body drag's aspect
+    ratio: the command's points run the local drag, which has no radius."""
+    from shapeflow.model.params import ACTIVITIES, HYDRO_FIELDS, ParameterError
     from shapeflow.sweep.driver import AXES
 
-    allowed = [name for name in AXES if name not in (*ACTIVITIES, "temperature")]
+    allowed = [name for name in AXES if name not in (*ACTIVITIES, "temperature", *HYDRO_FIELDS)]
     specs: dict[str, str] = {}
     for item in items:
         name, sep, spec = item.partition("=")
         name = name.strip()
+        if name in HYDRO_FIELDS:
+            raise ParameterError(
+                f"--param {item!r}: {name} sets the slender-body drag, and the sweep's points run the local drag "
+                f"(it has no --hydro sbt; the local drag has no radius); allowed: {', '.join(allowed)}"
+            )
         if not sep or name not in allowed:
             raise ParameterError(f"--param {item!r}: expected NAME=SPEC with NAME one of {', '.join(allowed)}")
         if name in specs:
