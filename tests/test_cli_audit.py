@@ -176,3 +176,16 @@ def test_sweep_does_not_offer_the_aspect_ratio_of_a_drag_it_cannot_choose(tmp_pa
     done = shapeflow("sweep", "--store", store, "--param", "aspect=0.01", "--n", 10, "--t-end", 0.01, "--n-out", 20, "--workers", 0, "--quiet")
     assert done.returncode == 2 and "--param 'aspect=0.01'" in done.stderr and "local drag" in done.stderr and "drag_ratio" in done.stderr
     assert "Traceback" not in done.stderr and not store.exists()
+
+
+def test_passive_thermal_scheme_is_refused_for_an_active_rod(tmp_path):
+    """``run --temperature T --thermal-scheme midpoint-redraw --alpha 50`` ran, though the scheme redraws
+    the fast modes from the passive Boltzmann distribution (docs/theory.md: the thermal U-shape swims at
+    42.6 against 48.9) and its help says "not for active rods": now exit 2 naming the activity."""
+    out = tmp_path / "x.nc"
+    common = ("--temperature", 0.01, "--n", 10, "--t-end", 0.001, "--quiet")
+    active = shapeflow("run", *common, "--thermal-scheme", "midpoint-redraw", "--preset", "hairpin", "--out", out)
+    assert active.returncode == 2 and "--thermal-scheme midpoint-redraw" in active.stderr and "--delta 10" in active.stderr
+    assert "Traceback" not in active.stderr and not out.exists()
+    passive = shapeflow("run", *common, "--thermal-scheme", "midpoint-redraw", "--out", out)
+    assert passive.returncode == 0, passive.stderr

@@ -30,7 +30,7 @@ from shapeflow.cli.common import (
     refuse_bad_input,
 )
 from shapeflow.cli.defaults import FIELDS_METHOD, METHOD, PRESET_T_END, T_END
-from shapeflow.model.params import ASPECT_RANGE, PRESETS, ParameterError
+from shapeflow.model.params import ACTIVITIES, ASPECT_RANGE, PRESETS, ParameterError
 
 NUMBER_OR_EXPRESSION = "A number or an expression in u [L], t [T]."
 
@@ -428,6 +428,17 @@ def run(
         t_end = PRESET_T_END.get(preset, T_END) if t_end is None else t_end
         params = params.replace(temperature=temperature) if temperature > 0.0 else params
         _refuse_unused_solver_options(ctx, params)
+        active = {name: getattr(params, name) for name in (*ACTIVITIES, "p") if getattr(params, name) != 0.0}
+        if thermal_scheme is not None and active:
+            from shapeflow.numerics.stochastic import REDRAWN
+
+            if thermal_scheme in REDRAWN:
+                shown = ", ".join(f"{_flag(name)} {value:g}" for name, value in active.items())
+                raise ParameterError(
+                    f"--thermal-scheme {thermal_scheme} is for passive rods, and this one is active ({shown}): it redraws "
+                    "the fast modes from the passive Boltzmann distribution, erasing what an active shape has in them "
+                    "(docs: Thermal fluctuations); leave --thermal-scheme out (shifted-euler) for an active rod"
+                )
         grid = Grid(n=n, spacing=spacing, discretisation=discretisation)
         chosen = default_method(params.has_fields) if method is None else method
         settings = SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps, method=chosen)
