@@ -189,3 +189,23 @@ def test_passive_thermal_scheme_is_refused_for_an_active_rod(tmp_path):
     assert "Traceback" not in active.stderr and not out.exists()
     passive = shapeflow("run", *common, "--thermal-scheme", "midpoint-redraw", "--out", out)
     assert passive.returncode == 0, passive.stderr
+
+
+def test_dkappa_dt_mean_of_a_spectral_run_is_a_mean_over_the_rod(tmp_path):
+    """``summary``'s dkappa_dt_mean (and the SM rule's classification_paper) took the plain mean over
+    the nodes, which the spectral discretisation's Chebyshev nodes (and --spacing clustered) crowd at the
+    ends, where d kappa/dt is small: alpha = 50 at t = 0.05 gave 17.2 (N = 12) and 17.8 (N = 24) against
+    27.1 finite-volume (N = 60), though speed and kappa_bar agreed to 1%. Now the rod mean with the
+    grid's quadrature weights (spectral N = 12 and 24 then agree to 5 digits, 26.55)."""
+    from shapeflow.analysis.summary import summary
+
+    runs = {name: tmp_path / f"{name}.nc" for name in ("spectral", "finite-volume")}
+    for (name, out), n in zip(runs.items(), (16, 60)):
+        done = shapeflow("run", "--alpha", 50, "--discretisation", name, "--n", n, "--t-end", 0.02, "--n-out", 20, "--out", out, "--quiet")
+        assert done.returncode == 0, done.stderr
+    done = shapeflow("summary", runs["spectral"], "--json", "--no-lyapunov")
+    assert done.returncode == 0, done.stderr
+    spectral, reference = json.loads(done.stdout), summary(load(runs["finite-volume"]))
+    assert spectral["speed_mean"] == pytest.approx(reference["speed_mean"], rel=0.03)  # measured 2.2% (FV's O(1/N^2))
+    # measured 2.9% (32% low before: 3.85 against 5.64)
+    assert spectral["dkappa_dt_mean"] == pytest.approx(reference["dkappa_dt_mean"], rel=0.05)

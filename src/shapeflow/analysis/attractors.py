@@ -52,7 +52,7 @@ from shapeflow.io.runfile import grid_of, params_of, profiles_of, settings_of
 from shapeflow.model import initial
 from shapeflow.model.dynamics import N_INVARIANT_CHANNELS
 from shapeflow.model.ends import Layout
-from shapeflow.model.grid import Grid
+from shapeflow.model.grid import Grid, rod_mean
 from shapeflow.model.params import ParameterError, Params
 from shapeflow.model.symmetry import symmetry_generator
 from shapeflow.numerics.stepping import SolverSettings
@@ -751,10 +751,13 @@ class Attractor:
 
 def paper_classification(ds: xr.Dataset, settings: ClassifierSettings = ClassifierSettings()) -> str:
     """The SM's rule at the last frame: limit_cycle if mean |d kappa/dt| over the rod >= paper_rate,
-    else straight if the mean curvature < kappa_straight, else fixed_point."""
-    if float(np.mean(np.abs(kappa_rate(ds, -1)))) >= settings.paper_rate:
+    else straight if the mean curvature < kappa_straight, else fixed_point. The means are over the
+    rod (the grid's quadrature weights, :func:`shapeflow.model.grid.rod_mean`), not over the nodes,
+    which clustered and Chebyshev nodes would weight towards the ends."""
+    w = grid_of(ds).weights
+    if float(rod_mean(np.abs(kappa_rate(ds, -1)[0]), w)) >= settings.paper_rate:
         return "limit_cycle"
-    return "straight" if float(np.mean(ds["kappa"].values[-1])) < settings.kappa_straight else "fixed_point"
+    return "straight" if float(rod_mean(ds["kappa"].values[-1], w)) < settings.kappa_straight else "fixed_point"
 
 
 def oscillation_rate(ds: xr.Dataset, fraction: float) -> float:

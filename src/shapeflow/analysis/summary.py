@@ -9,7 +9,7 @@ import xarray as xr
 
 from shapeflow.analysis.observables import kappa_rate, window
 from shapeflow.io.runfile import grid_of
-from shapeflow.model.grid import mean_speed
+from shapeflow.model.grid import mean_speed, rod_mean
 from shapeflow.model.params import ACTIVITIES, ParameterError
 
 #: Units of the summary's keys (lengths in L, times in T = gT L^4 / kR_perp); absent: dimensionless.
@@ -78,7 +78,7 @@ def summary(
         **({} if speed_spread is not None else {"speed_spread_note": "not meaningful: the rod does not move (|v| is round-off)"}),
         "kappa_bar": float(grid.integrate(kappa)),
         "kappa_max": float(kappa.max()),
-        "dkappa_dt_mean": float(np.mean(np.abs(kappa_rate(ds, window(ds))))),
+        "dkappa_dt_mean": float(np.mean(rod_mean(np.abs(kappa_rate(ds, window(ds))), grid.weights))),  # over the rod, not the nodes
         "solver_wall_s": float(stats["solver_wall_s"]),
         "n_steps": int(stats["n_steps"]),
         "n_rhs_evals": int(stats["n_rhs_evals"]),
