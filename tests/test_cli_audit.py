@@ -209,3 +209,17 @@ def test_dkappa_dt_mean_of_a_spectral_run_is_a_mean_over_the_rod(tmp_path):
     assert spectral["speed_mean"] == pytest.approx(reference["speed_mean"], rel=0.03)  # measured 2.2% (FV's O(1/N^2))
     # measured 2.9% (32% low before: 3.85 against 5.64)
     assert spectral["dkappa_dt_mean"] == pytest.approx(reference["dkappa_dt_mean"], rel=0.05)
+
+
+def test_end_to_end_distance_of_a_rod_carried_far_away(tmp_path):
+    """The flows how-to's ``run --flow extension:150`` carries the rod's centre to x ~ 2e32 L by the
+    default t_end, as it physically does; ``summary`` then said end_to_end_distance 0 (the difference of
+    two lab positions of 2e32 in float64). Now it comes from the shape: the rod's length, stretched by
+    the flow's tension ~ RATE L^2 / (8 kT) ~ 0.2%."""
+    out = tmp_path / "ext.nc"
+    done = shapeflow("run", "--flow", "extension:150", "--n", 10, "--n-out", 10, "--out", out, "--quiet")
+    assert done.returncode == 0, done.stderr
+    assert load(out)["base_r"].values[-1, 0] > 1e30
+    summary = shapeflow("summary", out, "--json", "--no-lyapunov")
+    assert summary.returncode == 0, summary.stderr
+    assert 1.0 < json.loads(summary.stdout)["end_to_end_distance"] < 1.005  # measured 1.00125 (N = 20)

@@ -431,5 +431,17 @@ def reconstruction_summary(ds: xr.Dataset, window: slice | None = None) -> dict[
         "com_velocity": motion.velocity.tolist(),
         "rotation_rate": float(np.linalg.norm(motion.angular_velocity)),
         "angular_velocity": motion.angular_velocity.tolist(),
-        "end_to_end_distance": float(np.linalg.norm(end_to_end(ds).values[-1])),
+        "end_to_end_distance": end_to_end_distance(ds),
     }
+
+
+def end_to_end_distance(ds: xr.Dataset) -> float:
+    """|r(L) - r(0)| [L] at the last saved time, from the shape alone (built along u from the origin
+    by the file's reconstruction scheme): the difference of the lab positions ``r`` cancels
+    catastrophically once the rod is far from the origin (a planar extension carries it to 1e32 L,
+    where float64 resolves no length at all)."""
+    dims = ("t", "u", "component")
+    last = ds.isel(t=[-1])
+    scheme = str(ds.attrs.get("reconstruction_scheme", "magnus4"))
+    _, r = along_u(np.eye(3)[None], np.zeros((1, 3)), ds["u"].values, last["h"].transpose(*dims).values, last["Pi"].transpose(*dims).values, scheme)
+    return float(np.linalg.norm(r[0, -1] - r[0, 0]))
