@@ -223,3 +223,17 @@ def test_end_to_end_distance_of_a_rod_carried_far_away(tmp_path):
     summary = shapeflow("summary", out, "--json", "--no-lyapunov")
     assert summary.returncode == 0, summary.stderr
     assert 1.0 < json.loads(summary.stdout)["end_to_end_distance"] < 1.005  # measured 1.00125 (N = 20)
+
+
+def test_summary_of_a_clamped_rod_under_gravity(tmp_path):
+    """``run --gravity "0 -10 0" --left clamped`` ran, but ``summary`` of it died with a traceback
+    (exit 1, NotImplementedError): d kappa/dt was evaluated by the numpy reference of the right-hand side,
+    which has no lab-frame fields, whenever the state held no base frame (a clamped rod's fields act
+    through the clamp's frame). Now the compiled one, as for a free rod in a field."""
+    out = tmp_path / "hanging.nc"
+    done = shapeflow("run", "--gravity", "0 -10 0", "--left", "clamped", "--n", 10, "--t-end", 0.02, "--n-out", 10, "--out", out, "--quiet")
+    assert done.returncode == 0, done.stderr
+    summary = shapeflow("summary", out, "--json", "--no-lyapunov")
+    assert summary.returncode == 0 and "Traceback" not in summary.stderr, summary.stderr
+    result = json.loads(summary.stdout)
+    assert result["dkappa_dt_mean"] > 0 and result["com_velocity"][1] < 0  # the rod swings down

@@ -30,7 +30,8 @@ def kappa_rate(ds: xr.Dataset, t_index: slice | int = slice(None)) -> np.ndarray
     h = ds["h"].values[frames]
     Pi = ds["Pi"].values[frames]
     out = np.zeros(Pi.shape[:2])
-    evaluate = rhs_numpy if frames.size <= NUMPY_FRAMES and not layout.base else rhs  # fields: compiled only
+    # fields (a free base's pose in the state, or a clamped rod's lab-frame loads): compiled only
+    evaluate = rhs_numpy if frames.size <= NUMPY_FRAMES and not params.has_fields else rhs
     for k, frame in enumerate(frames):
         coef = coefficients_of(ds, int(frame))
         y = pack(h[k], Pi[k], grid, params)
