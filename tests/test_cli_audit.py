@@ -237,3 +237,21 @@ def test_summary_of_a_clamped_rod_under_gravity(tmp_path):
     assert summary.returncode == 0 and "Traceback" not in summary.stderr, summary.stderr
     result = json.loads(summary.stdout)
     assert result["dkappa_dt_mean"] > 0 and result["com_velocity"][1] < 0  # the rod swings down
+
+
+def test_thermal_sweep_stores_the_curvature_of_a_passive_rod(tmp_path):
+    """``sweep --temperature T`` at alpha = 0 stored kappa_bar (and kappa_bar_std) as NaN, so
+    ``phase-diagram --quantity kappa_bar`` showed nothing over a temperature axis of a passive rod, though
+    the run's curvature is as defined as an active rod's (summary printed it): now the same mean over
+    the frames after the burn-in as an active rod's."""
+    import xarray as xr
+
+    store = tmp_path / "s.zarr"
+    done = shapeflow("sweep", "--store", store, "--temperature", "0.05:0.1:2", "--n", 10, "--t-end", 0.01, "--n-out", 50,
+                     "--workers", 0, "--quiet", "--json")  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    view = xr.open_zarr(store).load()
+    kappa, spread = view["kappa_bar"].values, view["kappa_bar_std"].values
+    assert np.all(np.isfinite(kappa)) and np.all(np.isfinite(spread)) and np.all(spread > 0)
+    # thermal bending at kB T / kR_perp = 0.05, 0.1: the curvature grows with the temperature (measured 0.76, 1.08)
+    assert 0.2 < kappa[0] < kappa[1] < 2.0

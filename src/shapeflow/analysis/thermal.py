@@ -262,7 +262,6 @@ def active_statistics(ds: xr.Dataset, lag: float | None = None, burn_in: float =
         s = int(round(lag / dt))
         if not 1 <= s <= len(com) // 10:
             raise ParameterError(f"lag={lag} must be between the frame spacing {dt:g} and {len(com) // 10 * dt:g} (1/10 of the frames) [T]")
-    kappa = _frames_after(ds, burn_in)["kappa"].values
     out: dict[str, object] = {"lag": s * dt, "frames": len(com), "speed_fit": v, "translational_diffusion": b / 6.0,
                               "crossover": crossover}  # fmt: skip
     out |= _drift_distribution("speed", com, s, dt, v, b, "L/T")
@@ -273,8 +272,13 @@ def active_statistics(ds: xr.Dataset, lag: float | None = None, burn_in: float =
     else:
         out |= dict.fromkeys(("rotation_rate_fit", "rotational_diffusion_trace", "rotation_rate_mean", "rotation_rate_std", "rotation_rate_quantiles"))
         out["rotation_note"] = f"the centreline turns up to {turn:.3g} rad between frames: save more frames, or the rod is nearly straight"
-    out |= _distribution("kappa_bar", grid_of(ds).integrate(kappa))
-    return out
+    return out | kappa_bar_distribution(ds, burn_in)
+
+
+def kappa_bar_distribution(ds: xr.Dataset, burn_in: float = BURN_IN) -> dict[str, object]:
+    """``kappa_bar_mean``, ``kappa_bar_std``, ``kappa_bar_quantiles`` [1] of int kappa du over the
+    frames of a thermal run after ``burn_in`` (any rod, passive or active: it needs no pose)."""
+    return _distribution("kappa_bar", grid_of(ds).integrate(_frames_after(ds, burn_in)["kappa"].values))
 
 
 def end_to_end_distance(states: np.ndarray, grid: Grid) -> np.ndarray:

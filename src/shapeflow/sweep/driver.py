@@ -331,7 +331,7 @@ def _thermal_outcome(ds: xr.Dataset, settings: SweepSettings) -> dict[str, Any]:
     from shapeflow.analysis.summary import thermal_summary
 
     s = thermal_summary(ds)
-    active = s["thermal"] or {}
+    active = s["thermal"] or thermal.kappa_bar_distribution(ds)  # a passive rod has no pose statistics, but its curvature
     out: dict[str, Any] = dict.fromkeys(("period", "frame_period", "phase_shift", "amplitude", "growth_rate", "drift", "lyapunov"))
     out |= {
         "classification": "undetermined", "reason": "thermal run: the classes are those of the deterministic dynamics",
