@@ -255,3 +255,12 @@ def test_thermal_sweep_stores_the_curvature_of_a_passive_rod(tmp_path):
     assert np.all(np.isfinite(kappa)) and np.all(np.isfinite(spread)) and np.all(spread > 0)
     # thermal bending at kB T / kR_perp = 0.05, 0.1: the curvature grows with the temperature (measured 0.76, 1.08)
     assert 0.2 < kappa[0] < kappa[1] < 2.0
+
+
+def test_cycle_figure_of_a_run_without_a_period_names_what_to_do(tmp_path):
+    """``plot --kind cycle`` of a run without an oscillation said "give period= or a longer run":
+    period= is a Python argument, which the command line has not. Now it names --t-end."""
+    run, out = tmp_path / "x.nc", tmp_path / "c.png"
+    assert shapeflow("run", "--alpha", 50, "--n", 10, "--t-end", 0.01, "--n-out", 20, "--out", run, "--quiet").returncode == 0
+    done = shapeflow("plot", run, "--kind", "cycle", "--out", out)
+    assert done.returncode == 2 and "--t-end" in done.stderr and "Traceback" not in done.stderr and not out.exists()

@@ -412,7 +412,10 @@ def oscillation_period(ds: xr.Dataset) -> float:
     the frame drifts quasi-periodically), from :func:`shapeflow.analysis.attractors.classify`."""
     found = attractors.classify(ds).period
     if found is None:
-        raise ParameterError("no oscillation period found in the run: give period= or a longer run")
+        raise ParameterError(
+            "no oscillation period found in the run: the cycle figure needs a limit cycle; run longer (shapeflow run "
+            "--t-end), or in Python give cycle_snapshots(ds, period=...)"
+        )
     return found.frame_period if found.frame_period is not None else found.period
 
 
