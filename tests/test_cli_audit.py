@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import re
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -264,3 +265,28 @@ def test_cycle_figure_of_a_run_without_a_period_names_what_to_do(tmp_path):
     assert shapeflow("run", "--alpha", 50, "--n", 10, "--t-end", 0.01, "--n-out", 20, "--out", run, "--quiet").returncode == 0
     done = shapeflow("plot", run, "--kind", "cycle", "--out", out)
     assert done.returncode == 2 and "--t-end" in done.stderr and "Traceback" not in done.stderr and not out.exists()
+
+
+@pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_signal_during_the_reconstruction_keeps_the_finished_run(tmp_path, signum, code):
+    """``run --reconstruct``: a SIGTERM or Ctrl-C after the last frame (during the reconstruction or the
+    final write, seconds at N = 100) killed the process or raised KeyboardInterrupt there, so the finished
+    run was lost (no file, a temporary left behind). Now the signal waits for them: the complete run is
+    written, and the exit code is still 143/130. The signal is sent from inside the reconstruction."""
+    out = tmp_path / "x.nc"
+    script = (
+        "import os, sys\n"
+        "import shapeflow.analysis.reconstruct as rec\n"
+        "from shapeflow.cli.main import main\n"
+        "original = rec.reconstruct_dataset\n"
+        f"def stopped(*a, **k):\n    os.kill(os.getpid(), {int(signum)})\n    return original(*a, **k)\n"
+        "rec.reconstruct_dataset = stopped\n"
+        f"sys.argv = ['shapeflow', 'run', '--n', '10', '--t-end', '0.01', '--n-out', '10', '--reconstruct', '--quiet', '--out', {str(out)!r}]\n"
+        "main()\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.returncode == code and "Traceback" not in done.stderr, done.stderr
+    assert "the complete run is written" in done.stderr
+    ds = load(out)
+    assert ds.attrs["status"] == "complete" and ds.sizes["t"] == 11 and "r" in ds
+    assert [p.name for p in tmp_path.iterdir()] == ["x.nc"]  # no temporary left

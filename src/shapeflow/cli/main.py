@@ -369,7 +369,9 @@ def run(
     """Simulate the rod and write the trajectory to a NetCDF file.
 
     SIGINT/SIGTERM stop the run cleanly: the frames so far are written, flagged
-    interrupted (resume with --resume FILE), and the exit code is 130/143.
+    interrupted (resume with --resume FILE), and the exit code is 130/143. After the
+    last frame, the complete run is written first (the reconstruction finished, or
+    skipped if not begun), with the same exit code.
     """
     from shapeflow.io.runfile import load, save
     from shapeflow.model.grid import Grid
@@ -463,25 +465,31 @@ def run(
             )  # fmt: skip
 
     _load_writer()
-    with _progress_bar(t_total, quiet) as progress, StopOnSignal() as stop:
-        try:
-            ds = start(
-                progress=progress,
-                checkpoint=lambda partial: save(partial, out),
-                checkpoint_every=checkpoint_every,
-                should_stop=stop,
-            )
-        except SolverFailure as failure:
-            save(failure.dataset, out)
-            code = StopOnSignal.EXIT_CODES.get(stop.reason, EXIT_SOLVER)
-            fail(f"{failure}; partial trajectory written to {out}", code)
-    if reconstruct:
-        from shapeflow.analysis.reconstruct import reconstruct_dataset
+    with StopOnSignal() as stop:  # also over the reconstruction and the final write: a signal there waits for them
+        with _progress_bar(t_total, quiet) as progress:
+            try:
+                ds = start(
+                    progress=progress,
+                    checkpoint=lambda partial: save(partial, out),
+                    checkpoint_every=checkpoint_every,
+                    should_stop=stop,
+                )
+            except SolverFailure as failure:
+                save(failure.dataset, out)
+                code = StopOnSignal.EXIT_CODES.get(stop.reason, EXIT_SOLVER)
+                fail(f"{failure}; partial trajectory written to {out}", code)
+        skipped = reconstruct and stop.reason is not None  # stopped after the last frame: write what is done
+        if reconstruct and not skipped:
+            from shapeflow.analysis.reconstruct import reconstruct_dataset
 
-        ds = reconstruct_dataset(ds)
-    save(ds, out)
+            ds = reconstruct_dataset(ds)
+        save(ds, out)
     if not quiet:
         typer.echo(f"wrote {out} ({ds.sizes['t']} frames, solver {ds.attrs['stat_solver_wall_s']:.3g} s)", err=True)
+    if stop.reason is not None:
+        later = f"; without the reconstruction (add it with: shapeflow reconstruct {out})" if skipped else ""
+        typer.echo(f"stopped by {stop.reason} after the last frame: the complete run is written to {out}{later}", err=True)
+        raise typer.Exit(StopOnSignal.EXIT_CODES[stop.reason])
 
 
 @app.command()
