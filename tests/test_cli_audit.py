@@ -290,3 +290,34 @@ def test_signal_during_the_reconstruction_keeps_the_finished_run(tmp_path, signu
     ds = load(out)
     assert ds.attrs["status"] == "complete" and ds.sizes["t"] == 11 and "r" in ds
     assert [p.name for p in tmp_path.iterdir()] == ["x.nc"]  # no temporary left
+
+
+def test_interrupted_and_resumed_slender_body_run_summarises(tmp_path):
+    """``run --hydro sbt``, stopped (Ctrl-C, SIGTERM), then ``run --resume``: the interrupted file kept
+    BDF's steps past its last frame in the step record, the resume appended from that frame, and
+    ``summary`` / ``reconstruct`` of the finished run died with a traceback ("x must be strictly
+    increasing"). Also, the SBT path polled a stop request only at outputs: with sparse outputs a
+    SIGTERM waited for the next one (10 min at N = 3000, where ``timeout`` gave up). Now it polls
+    between outputs as the Rosenbrock path does, and the record ends at the last frame. The stop
+    request arrives at the stepper's first poll (the run's SIGTERM handler, patched)."""
+    from shapeflow.analysis.summary import summary
+
+    out = tmp_path / "sbt.nc"
+    script = (
+        "import sys\n"
+        "from shapeflow.cli import main as m\n"
+        "def stop(self):\n    self.reason = 'SIGTERM'\n    return self.reason\n"
+        "m.StopOnSignal.__call__ = stop\n"
+        f"sys.argv = ['shapeflow', 'run', '--hydro', 'sbt', '--alpha', '100', '--beta', '5', '--n', '12', '--t-end', '0.1', '--n-out', '1', '--quiet', '--out', {str(out)!r}]\n"
+        "m.main()\n"
+    )
+    stopped = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert stopped.returncode == 143, stopped.stderr
+    ds = load(out)
+    assert ds.attrs["status"] == "interrupted" and ds.sizes["t"] == 1  # stopped 0.2 s in, before the only output (t = 0.1, 0.5 s)
+    assert ds["t_step"].values.max() <= ds["t"].values[-1]
+    resumed = shapeflow("run", "--resume", out, "--quiet")
+    assert resumed.returncode == 0, resumed.stderr
+    ds = load(out)
+    assert ds.attrs["status"] == "complete" and np.all(np.diff(ds["t_step"].values) > 0)
+    assert summary(ds)["speed_mean"] > 1.0  # what ``summary`` prints (died in its reconstruction before)

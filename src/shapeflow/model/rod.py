@@ -124,6 +124,11 @@ class StepRecord:
     def __len__(self) -> int:
         return int(self._n[0])
 
+    def upto(self, t: float) -> "StepRecord":
+        """A copy holding the entries at times <= t."""
+        k = int(np.searchsorted(self.t, t, side="right"))
+        return StepRecord(t=self._t[:k].copy(), V=self._V[:k].copy(), G=self._G[:k].copy())
+
     @property
     def full(self) -> bool:
         return int(self._n[0]) == self._t.size

@@ -415,20 +415,31 @@ def _integrate_sbt(
     t = float(t_out[state.i_out - 1])
     fun = sbt.timed_rate(model)
     sbt.warm_up()  # compiles (or loads) the kernels before the clock starts
-    if resume is None:
+    # the record up to the restart (a file of an older version may hold BDF's steps past its last
+    # frame), then an entry at it: strictly increasing times across the resume
+    record.truncate(int(np.searchsorted(record.t, t, side="right")))
+    if len(record) == 0 or record.t[-1] < t:
         record.append(t, *sbt.record_entry(model, y, fun(t, y)))
     tracker.on_start(t)
-    start = time.perf_counter()
+    start = last_poll = time.perf_counter()
     solver = _SbtSolver(model, t, y, float(t_out[-1]), settings, state)
 
     def partial(status: str, message: str) -> Trajectory:
-        i = state.i_out
-        return Trajectory(t_out[:i].copy(), Y[:i].copy(), t_out, state, solver.stats(), status, message, record)
+        i = state.i_out  # resumable from the last frame: the record ends there too (BDF steps past it)
+        return Trajectory(t_out[:i].copy(), Y[:i].copy(), t_out, state, solver.stats(), status, message, record.upto(t_out[i - 1]))
 
     while state.i_out < t_out.size:
         message = solver.bdf.step()
         state.stats[rodas.S_STEPS] += 1
         bdf = solver.bdf
+        if time.perf_counter() - last_poll >= POLL_S:  # between outputs too, as the Rosenbrock path
+            last_poll = time.perf_counter()
+            tracker.on_pause(float(bdf.t))
+            reason = tracker.should_stop()
+            if reason is not None:  # back to the last output, from where a resume continues
+                state.wall_s += time.perf_counter() - start
+                last = float(t_out[state.i_out - 1])
+                raise SolverFailure(*_failure(partial, INTERRUPTED, f"run interrupted at t={last:.6g} ({reason})"))
         if bdf.status == "failed" or state.stats[rodas.S_STEPS] >= settings.max_steps:
             state.wall_s += time.perf_counter() - start
             why = f"BDF failed: {message}" if bdf.status == "failed" else f"the step budget (max_steps={settings.max_steps}) was exhausted"
