@@ -321,3 +321,31 @@ def test_interrupted_and_resumed_slender_body_run_summarises(tmp_path):
     ds = load(out)
     assert ds.attrs["status"] == "complete" and np.all(np.diff(ds["t_step"].values) > 0)
     assert summary(ds)["speed_mean"] > 1.0  # what ``summary`` prints (died in its reconstruction before)
+
+
+def test_thermal_run_stops_between_outputs_and_resumes_to_the_bit(tmp_path):
+    """``run --temperature T`` polled a stop request only at outputs: with --n-out 1 a SIGTERM waited for
+    the end of the run (``timeout`` gave up and killed it: no file), and no progress was shown. Now it
+    polls every 0.2 s between outputs too, stops at the last output with that output's generator state,
+    and the resume continues to the same bits as an uninterrupted run."""
+    import shapeflow as sf
+
+    out = tmp_path / "thermal.nc"
+    script = (
+        "import sys\n"
+        "from shapeflow.cli import main as m\n"
+        "def stop(self):\n    self.reason = 'SIGTERM'\n    return self.reason\n"
+        "m.StopOnSignal.__call__ = stop\n"
+        f"sys.argv = ['shapeflow', 'run', '--temperature', '0.01', '--alpha', '20', '--seed', '4', '--n', '10', '--t-end', '0.4', '--n-out', '1', '--quiet', '--out', {str(out)!r}]\n"
+        "m.main()\n"
+    )
+    stopped = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert stopped.returncode == 143, stopped.stderr
+    ds = load(out)
+    assert ds.attrs["status"] == "interrupted" and ds.sizes["t"] == 1  # stopped 0.2 s in, before the only output (4000 steps)
+    resumed = shapeflow("run", "--resume", out, "--quiet")
+    assert resumed.returncode == 0, resumed.stderr
+    ref = sf.simulate(sf.Params(alpha=20.0, temperature=0.01), 0.4, n_out=1, grid=sf.Grid(10), seed=4)
+    ds = load(out)
+    np.testing.assert_array_equal(ds["state"].values, ref["state"].values)
+    np.testing.assert_array_equal(ds["cell_position"].values, ref["cell_position"].values)

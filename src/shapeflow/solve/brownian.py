@@ -25,7 +25,12 @@ import xarray as xr
 from shapeflow.io.runfile import grid_of, to_dataset
 from shapeflow.model.grid import Grid
 from shapeflow.model.initial import pack
-from shapeflow.model.noise import FIELDS, equilibrium_std, fast_modes, velocity_noise_std
+from shapeflow.model.noise import (
+    FIELDS,
+    equilibrium_std,
+    fast_modes,
+    velocity_noise_std,
+)
 from shapeflow.model.params import ParameterError, Params
 from shapeflow.numerics.stepping import (
     COMPLETE,
@@ -37,6 +42,7 @@ from shapeflow.numerics.stepping import (
     Trajectory,
 )
 from shapeflow.numerics.stochastic import REDRAWN, SCHEMES, run_steps, workspace
+from shapeflow.solve.integrate import POLL_S
 from shapeflow.solve.tracking import Tracker, tracker_of
 
 #: Default (largest) time step of a thermal run [T]: resolves bending at N = 100.
@@ -165,13 +171,21 @@ def brownian(
     newton = halved = 0
     k_out = k  # steps done at the last output
 
-    def partial(status: str = "", message: str = "") -> BrownianRun:
-        return BrownianRun(np.array(times), np.array(states), energies[:k_out].copy(), dt, temperature, scheme, newton,
-                           halved, rng.bit_generator.state, np.array(poses))  # fmt: skip
+    def partial(status: str = "", message: str = "", at_output: tuple | None = None) -> BrownianRun:
+        n_newton, n_halved, rng_state = (newton, halved, rng.bit_generator.state) if at_output is None else at_output
+        return BrownianRun(np.array(times), np.array(states), energies[:k_out].copy(), dt, temperature, scheme, n_newton,
+                           n_halved, rng_state, np.array(poses))  # fmt: skip
 
     tracker = Tracker() if tracker is None else tracker
     tracker.on_start(k * dt)
+    at_output, last_poll = (newton, halved, rng.bit_generator.state), time.perf_counter()  # what a resume continues from
     while k < n_steps:
+        if time.perf_counter() - last_poll >= POLL_S and k > k_out:  # between outputs too, every POLL_S of wall time
+            last_poll = time.perf_counter()
+            tracker.on_pause(k * dt)
+            reason = tracker.should_stop()
+            if reason is not None:  # back to the last output: its state, generator and counts (an exact resume)
+                raise BrownianStopped(f"run interrupted at t={k_out * dt:.6g} ({reason})", partial(at_output=at_output))
         m = min(CHUNK, n_steps - k, stride - k % stride)
         W = rng.standard_normal((m, nz + grid.n_unknowns))
         Z = np.ascontiguousarray(W[:, :nz]).reshape(m, grid.n, 6)
@@ -205,6 +219,7 @@ def brownian(
                 progress(k * dt)
             tracker.on_output(k * dt, len(states), n_steps // stride + 1, partial)
             reason = tracker.should_stop()
+            at_output, last_poll = (newton, halved, rng.bit_generator.state), time.perf_counter()
             if reason is not None and k < n_steps:
                 raise BrownianStopped(f"run interrupted at t={k * dt:.6g} ({reason})", partial())
     return BrownianRun(np.array(times), np.array(states), energies, dt, temperature, scheme, newton, halved,
