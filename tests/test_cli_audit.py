@@ -349,3 +349,14 @@ def test_thermal_run_stops_between_outputs_and_resumes_to_the_bit(tmp_path):
     ds = load(out)
     np.testing.assert_array_equal(ds["state"].values, ref["state"].values)
     np.testing.assert_array_equal(ds["cell_position"].values, ref["cell_position"].values)
+
+
+def test_demo_refuses_to_overwrite_its_earlier_results(tmp_path):
+    """``demo --out FOLDER`` rewrote the runs, figures and summary.json of an earlier demo (or any
+    file of those names) without asking, unlike every other command: now exit 2 before any work,
+    naming the file, unless --overwrite."""
+    (tmp_path / "chaos.png").write_bytes(b"an earlier figure")
+    done = subprocess.run([sys.executable, "-m", "shapeflow", "demo", "--out", str(tmp_path), "--quiet"],
+                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert done.returncode == 2 and "chaos.png" in done.stderr and "--overwrite" in done.stderr
+    assert [p.name for p in tmp_path.iterdir()] == ["chaos.png"] and (tmp_path / "chaos.png").read_bytes() == b"an earlier figure"

@@ -581,8 +581,15 @@ DEMO_RUNS = {"u-shape": 0.5, "hairpin": 0.6, "limit-cycle": 0.5, "chaos": 0.1}
 def demo(
     out: Annotated[Path, typer.Option(help="Folder for the runs, figures and summaries.")] = Path("results"),
     quiet: Annotated[bool, typer.Option(help="No progress bars.")] = False,
+    overwrite: Annotated[bool, typer.Option(help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Simulate the paper's four regimes (N = 100) and write runs, figures and a summary table."""
+    from shapeflow.cli.common import check_output_folder
+
+    check_output_folder(out)
+    if out.is_dir():  # every file the demo writes, checked before minutes of work
+        for name in [f"{preset}{suffix}" for preset in DEMO_RUNS for suffix in (".nc", ".png")] + ["summary.json"]:
+            check_output(out / name, overwrite)
     from shapeflow.analysis.summary import summary as compute_summary
     from shapeflow.io.runfile import save
     from shapeflow.model.params import Params
