@@ -360,3 +360,14 @@ def test_demo_refuses_to_overwrite_its_earlier_results(tmp_path):
                           capture_output=True, text=True, timeout=60)  # fmt: skip
     assert done.returncode == 2 and "chaos.png" in done.stderr and "--overwrite" in done.stderr
     assert [p.name for p in tmp_path.iterdir()] == ["chaos.png"] and (tmp_path / "chaos.png").read_bytes() == b"an earlier figure"
+
+
+def test_sweep_checks_the_output_intervals_as_run_does(tmp_path):
+    """``run --n-out`` is refused beyond 1e7 (exit 2), but ``sweep --n-out 1e8`` created the store and
+    recorded every point as failed (and retried it), exit 3. Now the one check of run's output
+    intervals (``stepping.check_n_out``; a sweep's need at least 2): exit 2, nothing written."""
+    store = tmp_path / "s.zarr"
+    done = shapeflow("sweep", "--store", store, "--n-out", 100_000_000, "--n", 10, "--t-end", 0.001, "--workers", 0, "--quiet")
+    assert done.returncode == 2 and "n_out=100000000 must be an integer in [2, 1e7]" in done.stderr and not store.exists()
+    run = shapeflow("run", "--n-out", 100_000_000, "--out", tmp_path / "x.nc")
+    assert run.returncode == 2 and "n_out=100000000 must be an integer in [1, 1e7]" in run.stderr

@@ -151,6 +151,18 @@ class SolverFailure(RuntimeError):
         self.trajectory = trajectory
 
 
+#: Most output intervals of a run (and of each run of a sweep).
+MAX_OUTPUTS = 10_000_000
+
+
+def check_n_out(n_out: object, least: int = 1) -> int:
+    """``n_out`` if it is an integer in [least, MAX_OUTPUTS], else ParameterError naming it and the range:
+    the one check of a run's output intervals (``run --n-out``; a sweep's, with least = 2)."""
+    if isinstance(n_out, bool) or int(n_out) != n_out or not least <= n_out <= MAX_OUTPUTS:
+        raise ParameterError(f"n_out={n_out} must be an integer in [{least}, {MAX_OUTPUTS:.0e}]".replace("e+0", "e"))
+    return int(n_out)
+
+
 def output_times(t_end: float, n_out: int | None = None, dt_out: float | None = None) -> np.ndarray:
     """Output schedule on [0, t_end]: ``n_out`` intervals, or spacing ``dt_out`` (default 200 intervals)."""
     if not (np.isfinite(t_end) and t_end > 0):
@@ -162,6 +174,4 @@ def output_times(t_end: float, n_out: int | None = None, dt_out: float | None = 
             raise ParameterError(f"dt_out={dt_out} must be in (0, t_end={t_end}]")
         n_out = max(1, int(round(t_end / dt_out)))
     n_out = 200 if n_out is None else n_out
-    if isinstance(n_out, bool) or int(n_out) != n_out or not 1 <= n_out <= 10_000_000:
-        raise ParameterError(f"n_out={n_out} must be an integer in [1, 1e7]")
-    return np.linspace(0.0, t_end, int(n_out) + 1)
+    return np.linspace(0.0, t_end, check_n_out(n_out) + 1)

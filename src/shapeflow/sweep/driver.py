@@ -53,7 +53,7 @@ from shapeflow.analysis.reconstruct import reconstruct_dataset, rigid_motion
 from shapeflow.io.runfile import FileFormatError, write_atomic
 from shapeflow.model.grid import Grid
 from shapeflow.model.params import ACTIVITIES, CHOICES, VECTORS, ParameterError, Params
-from shapeflow.numerics.stepping import SolverFailure, SolverSettings
+from shapeflow.numerics.stepping import SolverFailure, SolverSettings, check_n_out
 from shapeflow.solve.brownian import BrownianFailure
 from shapeflow.solve.simulate import simulate
 
@@ -182,7 +182,8 @@ class SweepSettings:
             raise ParameterError(f"t_end={self.t_end} must be finite and > 0")
         if not (math.isfinite(self.lyapunov_t) and self.lyapunov_t >= 0):
             raise ParameterError(f"lyapunov_t={self.lyapunov_t} must be finite and >= 0")
-        for name in ("n_out", "kymograph_t", "kymograph_u"):
+        check_n_out(self.n_out, 2)  # as a run's: at most MAX_OUTPUTS (each point's run would fail beyond)
+        for name in ("kymograph_t", "kymograph_u"):
             if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 2:
                 raise ParameterError(f"{name}={getattr(self, name)} must be an integer >= 2")
         Grid(self.n)  # validates n
