@@ -371,3 +371,13 @@ def test_sweep_checks_the_output_intervals_as_run_does(tmp_path):
     assert done.returncode == 2 and "n_out=100000000 must be an integer in [2, 1e7]" in done.stderr and not store.exists()
     run = shapeflow("run", "--n-out", 100_000_000, "--out", tmp_path / "x.nc")
     assert run.returncode == 2 and "n_out=100000000 must be an integer in [1, 1e7]" in run.stderr
+
+
+def test_thermal_summary_has_no_lyapunov_spectrum(tmp_path):
+    """``summary --lyapunov-spectrum 2`` of a thermal run printed exponents (0.0016, -169 1/T) beside
+    "lyapunov None" and the note that a thermal run's exponents are not measured: they were the
+    deterministic model's, continued from the last noisy state. Now None with a note, as --floquet."""
+    done = shapeflow("summary", _thermal_run(tmp_path), "--lyapunov-spectrum", 2, "--json", "--quiet")
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout)
+    assert result["lyapunov"] is None and result["lyapunov_spectrum"] is None and "thermal" in result["lyapunov_spectrum_note"]

@@ -212,12 +212,15 @@ def extended_summary(
 ) -> dict[str, object]:
     """:func:`summary` (with the Lyapunov exponent of aperiodic runs unless ``lyapunov`` is
     False), plus the leading ``spectrum`` Lyapunov exponents (``lyapunov_spectrum``, over
-    ``lyapunov_t`` or 0.5 T) and, for a limit cycle, the leading ``floquet`` Floquet multipliers
+    ``lyapunov_t`` or 0.5 T; None with ``lyapunov_spectrum_note`` for a thermal run) and, for a limit cycle, the leading ``floquet`` Floquet multipliers
     over its frame period (``floquet``; None with ``floquet_note`` otherwise)."""
     from shapeflow.analysis import attractors
 
     out = summary(ds, lyapunov, lyapunov_t)
-    if spectrum:
+    if spectrum and "energy" in ds:  # a thermal run: as its lyapunov (the tangent run would be the deterministic model's)
+        out["lyapunov_spectrum"] = None
+        out["lyapunov_spectrum_note"] = "a thermal run has no Lyapunov exponents here (the tangent flow is the deterministic model's)"
+    elif spectrum:
         out["lyapunov_spectrum"] = attractors.lyapunov_spectrum(ds, spectrum, 0.5 if lyapunov_t is None else lyapunov_t)
     if floquet:
         period = out["frame_period"] or out["period"]
