@@ -7,11 +7,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from shapeflow.model.params import ParameterError
 from shapeflow.numerics import rodas
+
+if TYPE_CHECKING:
+    from shapeflow.model.rod import StepRecord
 
 
 def _real(name: str, value: object) -> float:
