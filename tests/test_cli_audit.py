@@ -120,7 +120,9 @@ def test_plain_summary_of_a_thermal_run_is_one_aligned_table(tmp_path):
     assert len(starts) == 1, done.stdout
     rows = {line.split()[0]: line.split(None, 1)[1] for line in lines}
     assert rows["thermal.translational_diffusion"].endswith(" L^2/T") and rows["temperature"] == "0.01 kR_perp/L"
-    assert re.fullmatch(r"\[[-+.e\d]{1,11}, [-+.e\d]{1,11}, [-+.e\d]{1,11}\] L/T", rows["thermal.speed_quantiles"]), rows
+    # (the rod has not bent into the U-shape by t = 0.005: its speed samples are diffusion, refused as None)
+    assert rows["thermal.speed_quantiles"] == "None" and "diffusion dominates" in rows["thermal.speed_note"]
+    assert re.fullmatch(r"\[[-+.e\d]{1,11}, [-+.e\d]{1,11}, [-+.e\d]{1,11}\] 1", rows["thermal.kappa_bar_quantiles"]), rows
 
 
 def test_run_and_drag_check_the_aspect_ratio_alike(tmp_path):
