@@ -30,34 +30,36 @@ def _shapeflow(*args: str) -> subprocess.CompletedProcess:
 
 
 def test_phase_diagram_of_a_thermal_sweep_colours_the_plane_by_the_mean_over_seeds(tmp_path):
-    store, figure = tmp_path / "thermal.zarr", tmp_path / "speed.png"
+    """The plane coloured by the mean curvature over the seeds (these straight active rods do not
+    swim: their speed distributions are refused, thermal.MIN_LAG_CROSSOVERS)."""
+    store, figure = tmp_path / "thermal.zarr", tmp_path / "kappa.png"
     done = _shapeflow("sweep", *TINY, "--store", str(store), "--workers", "0", "--quiet")
     assert done.returncode == 0, done.stderr
     records = [json.loads(p.read_text()) for p in (store / sw.POINTS).glob("*.json")]
-    drawn = _shapeflow("phase-diagram", str(store), "--x", "temperature", "--y", "alpha", "--quantity", "speed",
+    drawn = _shapeflow("phase-diagram", str(store), "--x", "temperature", "--y", "alpha", "--quantity", "kappa_bar",
                        "--out", str(figure), "--json")  # fmt: skip
     assert drawn.returncode == 0, drawn.stderr
     body = json.loads(drawn.stdout)
     assert body["counts"]["undetermined"] == 8 and figure.stat().st_size > 0
     cells = body["quantity"]
-    assert cells["name"] == "speed" and cells["axes"] == ["temperature", "alpha"]
+    assert cells["name"] == "kappa_bar" and cells["axes"] == ["temperature", "alpha"]
     assert list(zip(cells["y"], cells["x"], strict=True)) == [(a, t) for a in (20.0, 40.0) for t in (0.01, 0.02)]
     view = xr.open_zarr(store).load()
     for t, a, mean, sem, n in zip(*(cells[k] for k in ("x", "y", "mean", "sem", "n_seeds")), strict=True):
-        speeds = [r["speed"] for r in records if (r["params"]["temperature"], r["params"]["alpha"]) == (t, a)]
+        values = [r["kappa_bar"] for r in records if (r["params"]["temperature"], r["params"]["alpha"]) == (t, a)]
         at = view.isel(point=np.flatnonzero((view["temperature"].values == t) & (view["alpha"].values == a)))
-        assert n == 2 and len(set(speeds)) == 2  # one cell per point, its two seeds merged
-        np.testing.assert_allclose(at["speed_mean"].values, mean, rtol=1e-15)  # the store's _mean, as plotted
-        np.testing.assert_allclose(mean, statistics.fmean(speeds), rtol=1e-12)  # round-off of the mean
-        np.testing.assert_allclose(sem, statistics.stdev(speeds) / math.sqrt(2), rtol=1e-12)
+        assert n == 2 and len(set(values)) == 2  # one cell per point, its two seeds merged
+        np.testing.assert_allclose(at["kappa_bar_mean"].values, mean, rtol=1e-15)  # the store's _mean, as plotted
+        np.testing.assert_allclose(mean, statistics.fmean(values), rtol=1e-12)  # round-off of the mean
+        np.testing.assert_allclose(sem, statistics.stdev(values) / math.sqrt(2), rtol=1e-12)
     # the drawn mesh holds those means: rows alpha, columns temperature
     ax = new_figure((4.0, 3.0)).add_subplot()
-    phase_plots.plot_quantity(ax, phase_plots.plane_quantity(view, "temperature", "alpha", "speed"), "temperature", "alpha", "speed")
+    phase_plots.plot_quantity(ax, phase_plots.plane_quantity(view, "temperature", "alpha", "kappa_bar"), "temperature", "alpha", "kappa_bar")
     np.testing.assert_array_equal(np.asarray(ax.collections[0].get_array()).reshape(2, 2), np.reshape(cells["mean"], (2, 2)))
     # an outcome the sweep does not define, and a plane across a varying temperature: refused by name
     bad = _shapeflow("phase-diagram", str(store), "--x", "temperature", "--y", "alpha", "--quantity", "period",
                      "--out", str(tmp_path / "bad.png"))  # fmt: skip
-    assert bad.returncode == 2 and "'period' is not stored" in bad.stderr and "allowed: kappa_bar, speed" in bad.stderr
+    assert bad.returncode == 2 and "'period' is not stored" in bad.stderr and "allowed: kappa_bar, " in bad.stderr
     assert "Traceback" not in bad.stderr and not (tmp_path / "bad.png").exists()
     across = _shapeflow("phase-diagram", str(store), "--out", str(tmp_path / "ab.png"))
     assert across.returncode == 2 and "varies temperature" in across.stderr
