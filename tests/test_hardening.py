@@ -18,8 +18,8 @@ import pytest
 import xarray as xr
 
 import shapeflow as sf
-from shapeflow.model.coefficients import Expression, ExpressionError, Profiles
-from shapeflow.io.runfile import ENGINE, FileFormatError, checksum
+from shapeflow.model.coefficients import Expression, ExpressionError
+from shapeflow.io.runfile import ENGINE, checksum
 
 #: A tiny, fast run (N = 20, a few steps).
 TINY = ["--n", "20", "--t-end", "0.002", "--n-out", "4", "--quiet"]

@@ -253,7 +253,6 @@ def figures(
     as_json: Json = False,
 ) -> None:
     """Write Figs. 2(e), 2(i), 3(d) and 3(g) (linear stability) as PNGs."""
-    from shapeflow.solve import stability
 
     from shapeflow.viz.stability_plots import stability_figures
 
