@@ -205,18 +205,19 @@ def test_thermal_u_shape_speed_tends_to_the_deterministic_speed_as_the_temperatu
     assert rms[0.005] < rms[0.04] / 2
 
 
-@pytest.mark.parametrize(("temperature", "biased"), [(1.0, True), (0.1, False)])
-def test_summary_of_a_passive_thermal_run_gives_the_persistence_length_with_its_error(tmp_path, temperature, biased):
-    """A passive thermal run through the CLI with the default stepper: the summary gives l_p with
-    its block standard error and the equilibrium kR_perp / kB T beside it, and flags the default
-    stepper's known bias at l_p = L (below 5 L), not at 10 L."""
+@pytest.mark.parametrize(("temperature", "scheme", "advice"), [(1.0, None, "midpoint-redraw"), (0.1, None, None), (1.0, "midpoint-redraw", "N >= 50")])
+def test_summary_of_a_passive_thermal_run_gives_the_persistence_length_with_its_error(tmp_path, temperature, scheme, advice):
+    """A passive thermal run through the CLI: the summary gives l_p with its block standard error
+    and the equilibrium kR_perp / kB T beside it, and notes each stepper's known bias at l_p = L
+    (below 5 L; the default's advice is the other stepper), none at 10 L."""
     path = tmp_path / "p.nc"
+    extra = [] if scheme is None else ["--thermal-scheme", scheme]
     run = _shapeflow("run", "--alpha", "0", "--temperature", str(temperature), "--n", "12", "--t-end", "0.1",
-                     "--n-out", "200", "--out", str(path))  # fmt: skip
+                     "--n-out", "200", "--out", str(path), *extra)  # fmt: skip
     assert run.returncode == 0, run.stderr
     s = json.loads(_shapeflow("summary", str(path), "--json").stdout)
     assert s["persistence_length_expected"] == pytest.approx(1.0 / temperature, rel=1e-12)
     assert 0.0 < s["persistence_length_error"] < 0.5 * s["persistence_length"]
-    assert ("persistence_length_note" in s) == biased
-    if biased:
-        assert "midpoint-redraw" in s["persistence_length_note"]
+    assert ("persistence_length_note" in s) == (advice is not None)
+    if advice:
+        assert advice in s["persistence_length_note"]

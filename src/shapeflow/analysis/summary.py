@@ -172,18 +172,27 @@ def _thermal_statistics(ds: xr.Dataset) -> dict[str, object]:
     return out
 
 
+#: What is known of each thermal stepper's persistence length below :data:`STRONG_NOISE_LP` (measured
+#: with the CLI's defaults at l_p = L: 2 T, dt = 1e-4; docs/theory.md, "Thermal fluctuations").
+STRONG_NOISE_NOTES = {
+    "shifted-euler": "the shifted-euler stepper's tangent correlation decays too fast at persistence lengths below "
+    "{lp:g} L (measured: l_p = 0.65 +- 0.02 L for L at N = 100): this l_p is biased low; rerun with "
+    "--thermal-scheme midpoint-redraw (1.05 +- 0.03 L there)",
+    "midpoint-redraw": "at persistence lengths below {lp:g} L the midpoint-redraw stepper's l_p is measured "
+    "high by a few standard errors at small N (1.10 +- 0.05 L for L at N = 20; 1.05 +- 0.03 L at N = 100), "
+    "more so at smaller steps: prefer N >= 50",
+}
+
+
 def _persistence_expectation(ds: xr.Dataset) -> dict[str, object]:
     """``persistence_length_expected`` [L], the equilibrium kR_perp / kB T of a passive rod, and a
-    ``persistence_length_note`` where the run's stepper is known to be biased there (the default
-    ``shifted-euler`` below 5 L: docs/theory.md, "Thermal fluctuations")."""
+    ``persistence_length_note`` below :data:`STRONG_NOISE_LP` where the run's stepper is known to
+    be biased there (:data:`STRONG_NOISE_NOTES`)."""
     expected = float(ds.attrs["param_kR_perp"]) / float(ds.attrs["param_temperature"])
     out: dict[str, object] = {"persistence_length_expected": expected}
-    if ds.attrs.get("thermal_scheme") == "shifted-euler" and expected < STRONG_NOISE_LP * grid_of(ds).L:
-        out["persistence_length_note"] = (
-            f"the shifted-euler stepper's tangent correlation decays too fast at persistence lengths below "
-            f"{STRONG_NOISE_LP:g} L (measured: l_p = 0.65 +- 0.02 L for L at N = 100, dt = 1e-4, the defaults): this l_p is "
-            "biased low; rerun with --thermal-scheme midpoint-redraw (1.05 +- 0.03 L there)"
-        )
+    note = STRONG_NOISE_NOTES.get(str(ds.attrs.get("thermal_scheme")))
+    if note and expected < STRONG_NOISE_LP * grid_of(ds).L:
+        out["persistence_length_note"] = note.format(lp=STRONG_NOISE_LP)
     return out
 
 
