@@ -343,7 +343,7 @@ def run(
     ic: Annotated[str, typer.Option(help="Initial condition: paper or random.")] = "paper",
     seed: Annotated[int, typer.Option(help="Seed (>= 0) of the random initial condition and of the thermal noise.")] = 0,
     temperature: Annotated[
-        float, typer.Option(help="kB T [kR_perp/L] (>= 0; persistence length kR_perp/kB T); 0: the deterministic model. Experimental: equipartition per field holds to ~1%, but at strong noise (persistence length <~ 5 L) the tangent correlation decays 14-34% too fast with the default stepper; for a passive rod use --thermal-scheme midpoint-redraw (docs: Thermal fluctuations).")
+        float, typer.Option(help="kB T [kR_perp/L] (>= 0; persistence length kR_perp/kB T); 0: the deterministic model. Experimental: equipartition per field holds to ~1%, but at strong noise (persistence length <~ 5 L) the tangent correlation decays too fast with the default stepper (l_p = 0.65 L for L at N = 100; summary notes it); for a passive rod use --thermal-scheme midpoint-redraw (docs: Thermal fluctuations).")
     ] = 0.0,
     thermal_scheme: Annotated[
         Optional[str],
