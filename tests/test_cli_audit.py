@@ -294,6 +294,21 @@ def test_signal_during_the_reconstruction_keeps_the_finished_run(tmp_path, signu
     assert [p.name for p in tmp_path.iterdir()] == ["x.nc"]  # no temporary left
 
 
+def _stopped_at_the_first_poll(*args: object) -> subprocess.CompletedProcess:
+    """``run ARGS --n-out 1 --quiet`` in a subprocess whose SIGTERM handler reports a stop request at
+    the stepper's first poll (as a SIGTERM arriving then would)."""
+    argv = ["shapeflow", "run", *map(str, args), "--n-out", "1", "--quiet"]
+    script = (
+        "import sys\n"
+        "from shapeflow.cli import main as m\n"
+        "def stop(self):\n    self.reason = 'SIGTERM'\n    return self.reason\n"
+        "m.StopOnSignal.__call__ = stop\n"
+        f"sys.argv = {argv!r}\n"
+        "m.main()\n"
+    )
+    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+
+
 def test_interrupted_and_resumed_slender_body_run_summarises(tmp_path):
     """``run --hydro sbt``, stopped (Ctrl-C, SIGTERM), then ``run --resume``: the interrupted file kept
     BDF's steps past its last frame in the step record, the resume appended from that frame, and
@@ -305,15 +320,7 @@ def test_interrupted_and_resumed_slender_body_run_summarises(tmp_path):
     from shapeflow.analysis.summary import summary
 
     out = tmp_path / "sbt.nc"
-    script = (
-        "import sys\n"
-        "from shapeflow.cli import main as m\n"
-        "def stop(self):\n    self.reason = 'SIGTERM'\n    return self.reason\n"
-        "m.StopOnSignal.__call__ = stop\n"
-        f"sys.argv = ['shapeflow', 'run', '--hydro', 'sbt', '--alpha', '100', '--beta', '5', '--n', '12', '--t-end', '0.1', '--n-out', '1', '--quiet', '--out', {str(out)!r}]\n"
-        "m.main()\n"
-    )
-    stopped = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    stopped = _stopped_at_the_first_poll("--hydro", "sbt", "--alpha", 100, "--beta", 5, "--n", 12, "--t-end", 0.1, "--out", out)
     assert stopped.returncode == 143, stopped.stderr
     ds = load(out)
     assert ds.attrs["status"] == "interrupted" and ds.sizes["t"] == 1  # stopped 0.2 s in, before the only output (t = 0.1, 0.5 s)
@@ -333,15 +340,7 @@ def test_thermal_run_stops_between_outputs_and_resumes_to_the_bit(tmp_path):
     import shapeflow as sf
 
     out = tmp_path / "thermal.nc"
-    script = (
-        "import sys\n"
-        "from shapeflow.cli import main as m\n"
-        "def stop(self):\n    self.reason = 'SIGTERM'\n    return self.reason\n"
-        "m.StopOnSignal.__call__ = stop\n"
-        f"sys.argv = ['shapeflow', 'run', '--temperature', '0.01', '--alpha', '20', '--seed', '4', '--n', '10', '--t-end', '0.4', '--n-out', '1', '--quiet', '--out', {str(out)!r}]\n"
-        "m.main()\n"
-    )
-    stopped = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    stopped = _stopped_at_the_first_poll("--temperature", 0.01, "--alpha", 20, "--seed", 4, "--n", 10, "--t-end", 0.4, "--out", out)
     assert stopped.returncode == 143, stopped.stderr
     ds = load(out)
     assert ds.attrs["status"] == "interrupted" and ds.sizes["t"] == 1  # stopped 0.2 s in, before the only output (4000 steps)
