@@ -247,6 +247,7 @@ def test_displacement_operator_with_local_drag_converges_to_the_tau_threshold_at
     np.testing.assert_allclose(np.array(errors[:-1]) / errors[1:], 4.0, rtol=0.05)
 
 
+@pytest.mark.slow  # 10-25 s: runs in CI's slow stage
 def test_sbt_displacement_operator_keeps_the_rigid_motions_and_matches_the_full_sbt_model():
     """SBT drag (spheroid, aspect 0.01), N = 100. The mobility's change with the shape is right only
     if the rigid motions stay exact eigenvectors: translation across the axis grows at E, a rotation

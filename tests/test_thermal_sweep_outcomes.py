@@ -29,6 +29,7 @@ def _shapeflow(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "shapeflow", *args], check=False, capture_output=True, text=True, timeout=600)
 
 
+@pytest.mark.slow  # 10-25 s: runs in CI's slow stage
 def test_phase_diagram_of_a_thermal_sweep_colours_the_plane_by_the_mean_over_seeds(tmp_path):
     """The plane coloured by the mean curvature over the seeds (these straight active rods do not
     swim: their speed distributions are refused, thermal.MIN_LAG_CROSSOVERS)."""
