@@ -293,11 +293,14 @@ class _Arclength:
         """Newton at fixed p."""
         return newton(lambda x: self.problem.residual(x, p), lambda x: self.problem.jacobian(x, p), x0, self.xtol).x
 
+    def _distance(self, a: Point, x: np.ndarray, p: float) -> float:
+        """Distance from the point a to (x, p) in the scaled norm."""
+        return math.sqrt(self.dot(x - a.x, p - a.p, x - a.x, p - a.p))
+
     def _chord(self, a: Point, b: Point) -> tuple[float, np.ndarray, float]:
         """Length d of the chord from a to b in the scaled norm, and its unit direction (cx, cp)."""
-        cx, cp = b.x - a.x, b.p - a.p
-        d = math.sqrt(self.dot(cx, cp, cx, cp))
-        return d, cx / d, cp / d
+        d = self._distance(a, b.x, b.p)
+        return d, (b.x - a.x) / d, (b.p - a.p) / d
 
     def _between(self, a: Point, b: Point) -> Point:
         """A point of the branch between a and b (closer than the chord's length to both): the
@@ -314,7 +317,7 @@ class _Arclength:
             except ConvergenceError as error:
                 failure = error
                 continue
-            if max(self._chord(a, Point(x, p, a.tx, a.tp, 0))[0], self._chord(b, Point(x, p, b.tx, b.tp, 0))[0]) < d:
+            if max(self._distance(a, x, p), self._distance(b, x, p)) < d:
                 tx, tp, sign = self.tangent(x, p, (a.tx, a.tp))
                 return Point(x, p, tx, tp, sign)
         raise failure
