@@ -84,7 +84,7 @@ def rosenbrock_approximate(n: int, ref: np.ndarray | None, t_end: float = T_STRA
     status = rodas.PAUSED
     while status == rodas.PAUSED and time.perf_counter() - start < WALL_LIMIT:
         status, t, h = rodas.advance(
-            m, y, f, t, h, t_end, 1e-6, 1e-9, math.inf, 1e-14, 10**9, stats, ctrl, *StepRecord(0).buffers(),
+            m, y, f, t, h, t_end, t_end, 1e-6, 1e-9, math.inf, 1e-14, 10**9, stats, ctrl, *StepRecord(0).buffers(),
             np.empty((0, y.size)), False, 200, *_method(rodas.RODAS5, rodas.EVERY_STEP), *lin,
         )  # fmt: skip
     wall = time.perf_counter() - start

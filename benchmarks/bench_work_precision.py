@@ -29,7 +29,8 @@ factorisation (dgbtrf) plus one rhs.
 
 The spectral discretisation in u (``Grid(N, discretisation="spectral")``, Chebyshev collocation,
 :mod:`shapeflow.model.spectral`; rodas5 with its dense exact Jacobian) joins the continuum-error part
-as one of shapeflow's methods, ``rodas5-spectral``: N = 8 .. 28, each at the tolerances of
+as one of shapeflow's methods, ``rodas5-spectral``, and with dense output (frames interpolated within
+the steps, ``SolverSettings(dense_output=True)``) as ``rodas5-spectral-dense``: N = 8 .. 28, each at the tolerances of
 :data:`SPECTRAL_LADDER` (--quick: :data:`SPECTRAL_LADDER_QUICK`), its error against the same
 continuum reference (its time error is not measured: no N = 100). Below ~3e-7 (--quick) or ~2e-8
 (full run) that reference's own error, not the scheme's, is measured.
@@ -82,7 +83,10 @@ ATOL_PER_RTOL = 1e-3
 LEVELS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
 #: The spectral discretisation (rodas5 on Chebyshev nodes), a shapeflow method of the continuum-error part.
 SPECTRAL = "rodas5-spectral"
-SHAPEFLOW = ("rodas5", "rodas4", "ros34pw2", "ros34pw3", SPECTRAL)
+#: The same with dense output (``SolverSettings(dense_output=True)``): frames interpolated within the steps.
+SPECTRAL_DENSE = "rodas5-spectral-dense"
+SPECTRALS = (SPECTRAL, SPECTRAL_DENSE)
+SHAPEFLOW = ("rodas5", "rodas4", "ros34pw2", "ros34pw3", *SPECTRALS)
 #: The spectral scheme's N, each with the tolerances that matter there (full run): its time error
 #: at rtol 1e-6 is already below its spatial error from N = 12 (measured: the errors against the
 #: continuum did not change from rtol 1e-6 to 1e-10; the limit cycle takes 70 000 steps at rtol
@@ -90,7 +94,7 @@ SHAPEFLOW = ("rodas5", "rodas4", "ros34pw2", "ros34pw3", SPECTRAL)
 #: to 1e-3 and 1e-4.
 SPECTRAL_LADDER = (
     (8, (1e-3, 1e-4)), (10, (1e-3, 1e-4, 1e-5)), (12, (1e-4, 1e-5, 1e-6)), (16, (1e-5, 1e-6, 1e-7)),
-    (20, (1e-6, 1e-7)), (24, (1e-6, 1e-7)), (28, (1e-6, 1e-7)),
+    (20, (1e-5, 1e-6, 1e-7)), (24, (1e-6, 1e-7)), (28, (1e-6, 1e-7)),
 )  # fmt: skip
 #: --quick: a few of them.
 SPECTRAL_LADDER_QUICK = ((8, (1e-3,)), (12, (1e-6,)), (16, (1e-6,)), (20, (1e-6,)))
@@ -171,9 +175,9 @@ def _blocks_into(lower, diag, upper, JJ):
                     JJ[6 * i + r, 6 * i + 6 + c] = upper[i, r, c]
 
 
-def run_shapeflow(method: str) -> Callable:
+def run_shapeflow(method: str, dense_output: bool = False) -> Callable:
     def run(params: sf.Params, grid: sf.Grid, t_out: np.ndarray, rtol: float) -> tuple[np.ndarray, dict]:
-        settings = sf.SolverSettings(rtol=rtol, atol=ATOL_PER_RTOL * rtol, method=method)
+        settings = sf.SolverSettings(rtol=rtol, atol=ATOL_PER_RTOL * rtol, method=method, dense_output=dense_output)
         traj = integrate(params, grid, initial.paper(grid), t_out, settings)
         s = traj.stats
         keys = ("n_steps", "n_rejected", "n_rhs_evals", "n_jac_evals", "n_lu", "n_solves", "n_factor_reused")
@@ -255,8 +259,9 @@ def cvode_steps(params: sf.Params, grid: sf.Grid, t_end: float, rtol: float) -> 
 
 
 SOLVERS: dict[str, Callable] = {
-    **{name: run_shapeflow(name) for name in SHAPEFLOW if name != SPECTRAL},
+    **{name: run_shapeflow(name) for name in SHAPEFLOW if name not in SPECTRALS},
     SPECTRAL: run_shapeflow("rodas5"),  # swept on the spectral grids only (sweep's discretisation)
+    SPECTRAL_DENSE: run_shapeflow("rodas5", dense_output=True),
     "cvode-bdf-band": run_cvode,
     "scipy-bdf": run_scipy(BDF),
     "scipy-radau": run_scipy(Radau),
@@ -514,7 +519,7 @@ def cost_split(point: dict, k: dict[str, float]) -> dict[str, float]:
 # ----------------------------------------------------------------------------
 
 
-STYLE = {"rodas5": ("C0", "o"), "rodas4": ("C1", "s"), "ros34pw2": ("C5", "P"), "ros34pw3": ("C6", "X"), "cvode-bdf-band": ("C2", "^"), "scipy-bdf": ("C3", "v"), "scipy-radau": ("C4", "D"), SPECTRAL: ("C7", "*")}
+STYLE = {"rodas5": ("C0", "o"), "rodas4": ("C1", "s"), "ros34pw2": ("C5", "P"), "ros34pw3": ("C6", "X"), "cvode-bdf-band": ("C2", "^"), "scipy-bdf": ("C3", "v"), "scipy-radau": ("C4", "D"), SPECTRAL: ("C7", "*"), SPECTRAL_DENSE: ("C8", "p")}
 
 
 def plot(results: dict, path: Path) -> None:
@@ -534,13 +539,13 @@ def plot(results: dict, path: Path) -> None:
         for i, kind in enumerate(("time_error", "total_error")):
             ax = axes[i, j]
             for s, (color, marker) in STYLE.items():
-                if s == SPECTRAL:  # its lower envelope over N and rtol, one line
+                if s in SPECTRALS:  # its lower envelope over N and rtol, one line
                     ok = sorted((p for p in results["points"].values() if p["case"] == case and p["solver"] == s
                                  and p.get(f"{kind}.{k}") is not None), key=lambda p: p["wall_s"])
                     front = [p for q, p in enumerate(ok) if all(p[f"{kind}.{k}"] < o[f"{kind}.{k}"] for o in ok[:q])]
                     if front:
                         ax.loglog([p["wall_s"] for p in front], [max(p[f"{kind}.{k}"], 1e-15) for p in front], ls="-", marker=marker,
-                                  ms=6, color=color, label="rodas5, spectral (envelope over N, rtol)")
+                                  ms=6, color=color, label=f"rodas5, spectral{', dense output' if s == SPECTRAL_DENSE else ''} (envelope over N, rtol)")
                     continue
                 for n, ls in zip(sizes, ("-", "--", ":")):
                     ok = sorted((p for p in results["points"].values() if p["case"] == case and p["solver"] == s and p["N"] == n
@@ -601,7 +606,7 @@ def main() -> None:
     quick = args.quick
     rtols = (1e-4, 1e-6) if quick else (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
     repeats = args.repeats or (1 if quick else 3)
-    solvers = tuple(s for s in SOLVERS if s != SPECTRAL and not (quick and s == "scipy-radau"))
+    solvers = tuple(s for s in SOLVERS if s not in SPECTRALS and not (quick and s == "scipy-radau"))
     ladder = SPECTRAL_LADDER_QUICK if quick else SPECTRAL_LADDER
     ns = (50, 100, 200) if quick else (100, 200, 400)
     cross = ("cvode-bdf-band",) if quick else ("rodas4", "cvode-bdf-band")
@@ -610,7 +615,7 @@ def main() -> None:
 
     start_all = time.perf_counter()
     for s in SOLVERS:  # compile or load every kernel and callback before timing
-        SOLVERS[s](sf.Params(alpha=50), sf.Grid(8, discretisation="spectral" if s == SPECTRAL else "finite-volume"), output_times(1e-3, 2), 1e-4)
+        SOLVERS[s](sf.Params(alpha=50), sf.Grid(8, discretisation="spectral" if s in SPECTRALS else "finite-volume"), output_times(1e-3, 2), 1e-4)
     results: dict[str, object] = {
         "machine": {"platform": platform.platform(), "python": platform.python_version(), "cpus": os.cpu_count(),
                     "load": "shared with other busy sessions (timings indicative; ratios from interleaved runs)"},
@@ -634,7 +639,7 @@ def main() -> None:
         for n, extra in total_sweeps:
             points += sweep(case, n, solvers, extra, repeats)
         for n, spectral_rtols in ladder:
-            points += sweep(case, n, (SPECTRAL,), spectral_rtols, repeats, "spectral")
+            points += sweep(case, n, SPECTRALS, spectral_rtols, repeats, "spectral")
         add_errors(points, refs)
         results["references"] |= {f"{name} {k}": r for k, r in refs.items()}
         for k in case.observables:

@@ -159,8 +159,17 @@ def _split_activities(activities: dict[str, str | None], profile: list[str]) -> 
 FIXED_BY_THE_FILE = (
     "preset", "alpha", "beta", "delta", "eps", "profile", "n", "spacing", "discretisation", "rtol", "atol", "method",
     "n_out", "dt_out", "ic", "seed", "max_steps", "temperature", "thermal_scheme", "left", "right", "tip_force", "tip_torque",
-    "tip_load", "tangential_force", "drag_ratio", "rot_drag_ratio", "flow", "gravity",
+    "tip_load", "tangential_force", "drag_ratio", "rot_drag_ratio", "flow", "gravity", "dense_output",
 )  # fmt: skip
+
+#: Help of ``run --dense-output`` (docs/performance.md, "Dense output").
+DENSE_OUTPUT_HELP = (
+    "Interpolate the frames within the steps (Hermite, fifth order through the last two steps) instead of ending "
+    "a step at every frame: fewer steps where the frames are denser than the steps need (the limit cycle's 1200 "
+    "frames at --rtol 1e-3: 2.4x fewer). The frames' stiff strains then carry the interpolation error, and the "
+    "stored velocities with them (U-shape at --rtol 1e-3: 5% against 0.005%; 3e-6 at the default --rtol). "
+    "Not with --flow, --gravity, --hydro sbt or --temperature > 0, which step to every frame."
+)
 
 #: Help of the options of ``run`` for the ends, the tip loads and the drag anisotropy
 #: (docs/theory.md, "Ends and loads"); unset, they keep the preset's value or the paper's.
@@ -240,14 +249,18 @@ def _given(ctx: typer.Context, names: tuple[str, ...]) -> list[str]:
 #: Options of ``run`` that a stepper does not read: (the case, the options, what runs instead).
 UNUSED_BY = (
     (
-        lambda params: params.temperature > 0.0, ("method", "rtol", "atol", "max_steps"),
+        lambda params: params.temperature > 0.0, ("method", "rtol", "atol", "max_steps", "dense_output"),
         "a thermal run (--temperature > 0) takes fixed steps, at most 1e-4 T and dividing the output interval, "
         "with the --thermal-scheme stepper, without error control or a step budget",
     ),
     (
-        lambda params: params.hydro == "sbt", ("method",),
+        lambda params: params.hydro == "sbt", ("method", "dense_output"),
         "--hydro sbt runs scipy's BDF with a dense difference Jacobian, as the mobility couples every node "
         "(--rtol, --atol and --max-steps apply to it)",
+    ),
+    (
+        lambda params: params.has_fields, ("dense_output",),
+        "a run with --flow or --gravity ends a step at every frame (its base frame's rotation vector is wrapped there)",
     ),
 )
 
@@ -330,6 +343,9 @@ def run(
             f"{FIELDS_METHOD} with --flow or --gravity]; not with --hydro sbt (BDF) or --temperature > 0 (fixed steps)."
         )
     ] = None,
+    dense_output: Annotated[
+        bool, typer.Option(help=DENSE_OUTPUT_HELP)
+    ] = False,
     t_end: Annotated[
         Optional[float],
         typer.Option(
@@ -443,7 +459,7 @@ def run(
                 )
         grid = Grid(n=n, spacing=spacing, discretisation=discretisation)
         chosen = default_method(params.has_fields) if method is None else method
-        settings = SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps, method=chosen)
+        settings = SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps, method=chosen, dense_output=dense_output)
         if not (math.isfinite(t_end) and t_end > 0):
             raise ParameterError(f"t_end={t_end} must be finite and > 0")
         if dt_out is not None and math.isfinite(dt_out) and 0 < dt_out and t_end / dt_out > MAX_OUTPUTS:

@@ -136,6 +136,9 @@ def to_dataset(
         },
         coords={"t": ("t", traj.t, {"units": "T"}), "u": ("u", grid.u, {"units": "L"}), "component": [1, 2, 3]},
     )
+    if traj.stepper.step is not None:  # dense output: the stepper's last step, past the last frame
+        ds["stepper_step"] = (("step_row", "unknown"), traj.stepper.step, {
+            "long_name": "the stepper's last step, ahead of the last frame: y and dy/dt at its start, at its end (rows)"})
     layout = Layout.of(grid, params)
     if layout.base:  # the base frame's block of every frame, exactly (docs/theory.md, "Flows and gravity")
         xyz = {"units": "L"}
@@ -163,7 +166,7 @@ def to_dataset(
     }
     attrs: dict[str, object] = {f"param_{k}": v for k, v in params.as_dict().items()}
     attrs.update({f"grid_{k}": v for k, v in grid.as_dict().items()})
-    attrs.update({f"solver_{k}": v for k, v in settings.as_dict().items()})
+    attrs.update({f"solver_{k}": int(v) if isinstance(v, bool) else v for k, v in settings.as_dict().items()})  # NetCDF has no bool
     if params.hydro == "sbt":  # the method that ran: BDF, not the Rosenbrock setting (kept in config_json for a resume)
         attrs["solver_method"] = traj.stats["method"]
     attrs.update({f"stat_{k}": v for k, v in traj.stats.items()})
@@ -372,7 +375,7 @@ def _check_metadata(ds: xr.Dataset, path: Path) -> None:
     try:
         params, grid = params_of(ds), grid_of(ds)
         settings_of(ds)
-        StepperState.from_dict(config["stepper"])
+        StepperState.from_dict(config["stepper"], ds["stepper_step"].values if "stepper_step" in ds else None)
         schedule = (float(config["schedule"]["t_end"]), int(config["schedule"]["n_out"]))
     except (KeyError, ValueError, TypeError, AttributeError) as exc:
         raise FileFormatError(f"{path}: damaged run metadata (config_json: {type(exc).__name__}: {exc})") from None

@@ -9,8 +9,11 @@ half the steps of RODAS4 (order 4(3), six stages) for a third more work per step
 so each step costs one Jacobian, one block LU and, per stage, one right-hand side and one block
 solve. The error estimate is a combination of the stages (for RODAS the last stage, whose point
 is the embedded solution; :class:`Tableau`); step sizes follow the standard
-controller with Gustafsson's predictive correction. Every output time is a step end (no
-interpolation: the stiff strain fields would amplify interpolation errors into the velocities).
+controller with Gustafsson's predictive correction. Every output time is a step end, unless the
+caller asks for dense output (``t_clip`` beyond ``t_stop``): then the frames are interpolated in the
+steps by :func:`dense_frames` (the fifth-order Hermite polynomial through the ends of the last two
+steps, :func:`hermite`), at a price: the stiff strain fields carry the interpolation error, which
+their stiffnesses amplify in the velocities computed from the frames (docs/theory.md, "Time stepping").
 The step is three functions: the linearisation (``_linearise``), the stage loop
 (``_stages``) and the controller (``_factor``, ``_accepted_factor``).
 
@@ -438,11 +441,13 @@ def _accepted_factor(err, h, ctrl, expo, last):
 
 @njit(cache=True, error_model="numpy")
 def advance(
-    m, y, f0, t, h, t_stop, rtol, atol, h_max, h_min, max_steps, stats, ctrl, rec_t, rec_n, rec,
-    W, tangent_error, step_limit, gamma, a, C, c, d, order, b, e, max_age, ratio_lo, ratio_hi, err_refresh, lin, ft, kept,
+    m, y, f0, t, h, t_stop, t_clip, rtol, atol, h_max, h_min, max_steps, stats, ctrl, rec_t, rec_n, rec,
+    W, tangent_error, step_limit, gamma, a, C, c, d, order, b, e, max_age, ratio_lo, ratio_hi, err_refresh, lin, ft, kept, prev,
 ):  # fmt: skip
     """Integrate dy/dt = rhs(t, y) of the model m (:mod:`shapeflow.model.interface`) from t to
-    exactly t_stop, in place.
+    t_stop, in place: to exactly t_stop if t_clip = t_stop, else to the end of the first step at or
+    past t_stop, the steps clipped to t_clip >= t_stop (dense output: :func:`hermite` through the
+    ends of the last two steps, whose starts ``prev`` keeps).
 
     y, f0: state and rhs at t, (n,), updated (n = b n_blocks, b the block size of lin). h: proposed step. ctrl (2,):
     controller memory (last accepted h, its error), kept between calls; ctrl[0] <= 0 means none
@@ -456,10 +461,11 @@ def advance(
     gamma, a, C, c, d, b, e: the method (the fields of a :class:`Tableau`); order: the controller's
     (the embedded order + 1). max_age, ratio_lo, ratio_hi: when to make a new Jacobian and a new
     factorisation, err_refresh (the fields of a :class:`Reuse`). lin (LIN_ARRAYS, n_blocks, b, b), ft (n,), kept
-    (3,): the caller's linearisation workspace (:func:`workspace`) with the Jacobian, its
-    factorisation and d rhs / dt, and kept = (valid, age, h_lu), which carry them from one call
+    (5,), prev (4, n): the caller's workspace (:func:`workspace`) with the Jacobian, its
+    factorisation and d rhs / dt, and kept = (valid, age, h_lu, t_1, t_2), which carry them from one call
     to the next (so that where the calls return does not change the trajectory); kept[0] = 0: make
-    them anew (always so with tangent vectors).
+    them anew (always so with tangent vectors); t_1, t_2 and prev = (y_1, f_1, y_2, f_2): the starts of
+    the last accepted step and of the one before (t_2 NaN: none yet), written by every accepted step.
     Returns (status, t, h) with h the step proposed for the next call.
     """
     n = y.shape[0]
@@ -513,8 +519,8 @@ def advance(
         h = min(h, h_max)
         h_try = h
         last = False
-        if t + 1.01 * h >= t_stop:
-            h = t_stop - t
+        if t + 1.01 * h >= t_clip:
+            h = t_clip - t
             last = True
         scale = 1.0
         if need_lu or not (ratio_lo * h_lu <= h <= ratio_hi * h_lu):
@@ -562,7 +568,13 @@ def advance(
         err = max(err, 1e-10)
         if err <= 1.0:
             fac_new = _accepted_factor(err, h, ctrl, expo, last)
-            t = t_stop if last else t + h
+            kept[4] = kept[3]
+            prev[2] = prev[0]
+            prev[3] = prev[1]
+            kept[3] = t
+            prev[0] = y
+            prev[1] = f0
+            t = t_clip if last else t + h
             y[:] = ys
             f0[:] = f1
             W[:, :] = W1
@@ -575,7 +587,7 @@ def advance(
                 rec_n[0] = q + 1
             age += 1
             need_jac = age >= max_age or err > err_refresh
-            # a step clipped to t_stop says little about the next: keep the planned one
+            # a step clipped to t_clip says little about the next: keep the planned one
             h = h_try if last else h / fac_new
         else:
             model.set_time(m, t)
@@ -596,8 +608,63 @@ def advance(
 LIN_ARRAYS = 7
 
 
-def workspace(n: int, block: int = BLOCK) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A fresh (empty) linearisation workspace (lin, ft, kept) of :func:`advance` for n unknowns in
+def workspace(n: int, block: int = BLOCK) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A fresh (empty) workspace (lin, ft, kept, prev) of :func:`advance` for n unknowns in
     blocks of ``block`` (the model's Jacobian block size: 6 for the rod's finite volumes, n for a
     dense model's one block)."""
-    return np.empty((LIN_ARRAYS, n // block, block, block)), np.zeros(n), np.zeros(3)
+    kept = np.array([0.0, 0.0, 0.0, np.nan, np.nan])
+    return np.empty((LIN_ARRAYS, n // block, block, block)), np.zeros(n), kept, np.zeros((4, n))
+
+
+@njit(cache=True, error_model="numpy")
+def hermite(times, Y, F, t, out):
+    """out = the Hermite interpolant at t of k step ends: times (k,) increasing, states Y (k, n) and
+    rates F (k, n) there; the polynomial of degree 2k - 1 with those values and derivatives
+    (Newton's divided differences on the doubled nodes). With the last two steps' three ends
+    (k = 3, the dense output of :func:`advance`'s ``prev``) it is of fifth order, as RODAS5's steps;
+    the rates are the model's own, so a stiff component near its slow manifold (rate ~ 0) is
+    interpolated along it."""
+    k = times.shape[0]
+    m = 2 * k
+    z = np.empty(m)
+    q = np.empty(m)
+    for i in range(m):
+        z[i] = times[i // 2]
+    for j in range(out.shape[0]):
+        for i in range(m):
+            q[i] = Y[i // 2, j]
+        for level in range(1, m):
+            for i in range(m - 1, level - 1, -1):
+                if level == 1 and i % 2 == 1:
+                    q[i] = F[i // 2, j]
+                else:
+                    q[i] = (q[i] - q[i - 1]) / (z[i] - z[i - level])
+        p = q[m - 1]
+        for i in range(m - 2, -1, -1):
+            p = p * (t - z[i]) + q[i]
+        out[j] = p
+
+
+@njit(cache=True, error_model="numpy")
+def dense_frames(kept, prev, y, f, t, t_out, i, Y, ends_t, ends):
+    """The frames of :func:`advance`'s dense output in its last step, which ends at (t, y, f): Y[j] =
+    :func:`hermite` at t_out[j] for j = i, i + 1, ... while t_out[j] <= t (the end itself exactly),
+    through the ends of the last two steps (the starts from the workspace's kept, prev; only the last
+    step's before there is an earlier one), which it writes in time order to ends_t (3,) and ends
+    (6, n) (rows y, f per end). Returns (the index of the first frame after the step, the number of ends)."""
+    k = 3 if np.isfinite(kept[4]) else 2
+    for q in range(k - 1):  # the starts, the earlier first: kept[3 + r], prev[2 r: 2 r + 2] with r = k - 2 - q
+        r = k - 2 - q
+        ends_t[q] = kept[3 + r]
+        ends[2 * q] = prev[2 * r]
+        ends[2 * q + 1] = prev[2 * r + 1]
+    ends_t[k - 1] = t
+    ends[2 * k - 2] = y
+    ends[2 * k - 1] = f
+    while i < t_out.shape[0] and t_out[i] <= t:
+        if t_out[i] == t:
+            Y[i] = y
+        else:
+            hermite(ends_t[:k], ends[0 : 2 * k : 2], ends[1 : 2 * k : 2], t_out[i], Y[i])
+        i += 1
+    return i, k

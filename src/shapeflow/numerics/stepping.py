@@ -46,6 +46,10 @@ class SolverSettings:
         ros34pw2, ros34pw3 keep a Jacobian over several steps, :func:`shapeflow.numerics.rodas.default_reuse`).
         Settings made without settings given pick it by :func:`default_method` (ros34pw2 with
         flow or gravity); settings given keep theirs.
+    dense_output: frames interpolated within the steps (cubic Hermite between the ends of a step,
+        :func:`shapeflow.numerics.rodas.hermite`), so that the frames no longer limit the steps;
+        False: every frame is a step end. Runs with a base frame (flow, gravity) and the SBT
+        drag step to every frame either way.
     """
 
     rtol: float = 1e-6
@@ -57,6 +61,7 @@ class SolverSettings:
     max_strain: float = 0.5
     chunk: int = 20
     method: str = "rodas5"
+    dense_output: bool = False
 
     def __post_init__(self) -> None:
         for name in ("rtol", "atol", "h0", "h_max", "h_min", "max_strain"):
@@ -75,11 +80,18 @@ class SolverSettings:
             raise ParameterError(f"h_min={self.h_min} must be in (0, h0={self.h0})")
         if self.method not in rodas.ALL_METHODS:
             raise ParameterError(f"method={self.method!r} is not known; allowed: {', '.join(rodas.ALL_METHODS)}")
+        if not isinstance(self.dense_output, (bool, np.bool_)):
+            raise ParameterError(f"dense_output={self.dense_output!r} must be True or False")
+        object.__setattr__(self, "dense_output", bool(self.dense_output))
         if not (np.isfinite(self.max_strain) and self.max_strain > 0):
             raise ParameterError(f"max_strain={self.max_strain} must be finite and > 0")
 
     def as_dict(self) -> dict[str, object]:
-        return asdict(self)
+        """The fields; dense_output only when True (the keys of stores made before it existed stay)."""
+        d = asdict(self)
+        if not self.dense_output:
+            del d["dense_output"]
+        return d
 
 
 #: The method that runs a model with flow or gravity when the caller chose none (``simulate``
@@ -101,6 +113,10 @@ class StepperState:
 
     i_out: number of output frames done; h: proposed next step; ctrl (2,): step-size
     controller memory; stats (rodas.N_STATS,) int64 counters; wall_s: integration time so far.
+    With dense output the stepper may be ahead of its last frame: then t_step holds the ends of its
+    last two steps in time order (the start of the one before, if any; the last step's start; its end,
+    the stepper's time) and step (2 len(t_step), n) the states and rates there, (y, f) per end, from
+    where a resume continues (and interpolates); t_step None: the stepper is at the last frame.
     """
 
     i_out: int = 1
@@ -108,16 +124,24 @@ class StepperState:
     ctrl: np.ndarray = field(default_factory=lambda: np.zeros(2))
     stats: np.ndarray = field(default_factory=lambda: np.zeros(rodas.N_STATS, dtype=np.int64))
     wall_s: float = 0.0
+    t_step: tuple[float, ...] | None = None
+    step: np.ndarray | None = None
 
     def as_dict(self) -> dict[str, object]:
-        return {"i_out": self.i_out, "h": self.h, "ctrl": self.ctrl.tolist(), "stats": self.stats.tolist(), "wall_s": self.wall_s}
+        """The scalars (JSON); ``step`` is stored beside them (the run file's ``stepper_step``)."""
+        d = {"i_out": self.i_out, "h": self.h, "ctrl": self.ctrl.tolist(), "stats": self.stats.tolist(), "wall_s": self.wall_s}
+        return d if self.t_step is None else {**d, "t_step": list(self.t_step)}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "StepperState":
+    def from_dict(cls, d: dict, step: np.ndarray | None = None) -> "StepperState":
+        """The state of :meth:`as_dict`, with ``step`` where ``t_step`` is given."""
         stats = np.zeros(rodas.N_STATS, dtype=np.int64)
         stored = np.array(d["stats"], np.int64)  # a file written before a counter was added has fewer
         stats[: stored.size] = stored
-        return cls(int(d["i_out"]), float(d["h"]), np.array(d["ctrl"], float), stats, float(d["wall_s"]))
+        t_step = None if d.get("t_step") is None else tuple(float(x) for x in d["t_step"])
+        if (t_step is None) != (step is None) or (step is not None and step.shape[0] != 2 * len(t_step)):
+            raise ParameterError("the stepper's state ahead of its last frame is incomplete (t_step and step go together)")
+        return cls(int(d["i_out"]), float(d["h"]), np.array(d["ctrl"], float), stats, float(d["wall_s"]), t_step, step)
 
 
 #: Run status values: finished, stopped by the solver, stopped by a signal or a caller.

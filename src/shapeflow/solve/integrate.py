@@ -64,7 +64,7 @@ def _diagnosis(status: int, t: float, h: float, y: np.ndarray, f: np.ndarray, gr
 
 def _validity(y: np.ndarray, settings: SolverSettings, grid: Grid, first: int = 1) -> str | None:
     """A message if the strain |h - e1| exceeds ``settings.max_strain`` (outside the model's validity);
-    y: the node blocks (without a base frame's block)."""
+    y: the node blocks (without a base frame's block) of a state, or of several (k, n)."""
     if np.max(np.abs(y.reshape(-1, 6)[:, :3])) <= settings.max_strain:  # only the strain fields h - e1 count (NaN: not <=)
         return None
     strain = y.reshape(-1, 6).copy()
@@ -105,7 +105,7 @@ def _warm_up(discretisation: str = "finite-volume") -> None:
         f = _rate(model, y, grid)
         for p in (0,) if grid.spectral else (0, 1):
             rodas.advance(
-                model, y.copy(), f.copy(), 0.0, 1e-6, 1e-5, 1e-6, 1e-9, math.inf, 1e-14, 100, stats,
+                model, y.copy(), f.copy(), 0.0, 1e-6, 1e-5, 1e-5, 1e-6, 1e-9, math.inf, 1e-14, 100, stats,
                 np.zeros(2), *StepRecord(4).buffers(), np.ones((p, y.size)), False, 0, *_method(rodas.RODAS4, rodas.EVERY_STEP),
                 *_workspace(y, grid),
             )  # fmt: skip
@@ -160,6 +160,34 @@ class _Pacer:
         if done > 0:
             self.limit = int(min(1_000_000, max(8, POLL_S * done / max(spent, 1e-9))))
         return out
+
+
+class _Ahead:
+    """Dense output: the frames interpolated in the stepper's last step
+    (:func:`shapeflow.numerics.rodas.dense_frames`, through the ends of its last two steps: the starts
+    in the workspace's ``kept[3:5]`` and ``prev``, the end the stepper's t, y, f, updated in place),
+    and after them the stepper state's view of those ends (``StepperState.t_step``, ``step``), from
+    where a resume continues. A resumed run starts from it."""
+
+    def __init__(self, lin: tuple[np.ndarray, ...], y: np.ndarray, f: np.ndarray, t: float, state: StepperState) -> None:
+        self.kept, self.prev, self.y, self.f, self.state = lin[2], lin[3], y, f, state
+        self.ends_t, self.ends = np.empty(3), np.empty((6, y.size))
+        self.t = t  # the stepper's time: the last of t_step when resumed ahead of the last frame
+        if state.t_step is not None:
+            k = len(state.t_step)
+            for r in range(k - 1):  # the starts, the latest first
+                self.kept[3 + r] = state.t_step[k - 2 - r]
+                self.prev[2 * r : 2 * r + 2] = state.step[2 * (k - 2 - r) : 2 * (k - 1 - r)]
+            y[:], f[:], self.t = state.step[-2], state.step[-1], state.t_step[-1]
+
+    def frames(self, t: float, t_out: np.ndarray, Y: np.ndarray) -> int:
+        """Y's frames from ``state.i_out`` on that the last step (ending at t) holds, and the stepper
+        state's view of the steps (none if the step ends at the last frame). Returns the index after them."""
+        i, k = rodas.dense_frames(self.kept, self.prev, self.y, self.f, t, t_out, self.state.i_out, Y, self.ends_t, self.ends)
+        ahead = t != t_out[i - 1]
+        self.state.t_step = tuple(self.ends_t[:k].tolist()) if ahead else None
+        self.state.step = self.ends[: 2 * k] if ahead else None
+        return int(i)
 
 
 def _record_entry(y: np.ndarray, f: np.ndarray, coef: np.ndarray, grid: Grid, params: Params) -> tuple[np.ndarray, np.ndarray]:
@@ -240,6 +268,10 @@ def integrate(
         record.append(t, *_record_entry(y, f, model.coef, grid, params))
     tracker.on_start(t)
     no_tangent, pacer, lin = np.empty((0, y.size)), _Pacer(), _workspace(y, grid)
+    dense = settings.dense_output and not layout.base  # a base frame's rotation vector is wrapped at the frames
+    ahead = _Ahead(lin, y, f, t, state) if dense else None
+    t = ahead.t if dense else t
+    t_end = float(t_out[-1])
     last_poll = time.perf_counter()
 
     def partial(status: str, message: str) -> Trajectory:
@@ -247,8 +279,9 @@ def integrate(
         return Trajectory(t_out[:i].copy(), Y[:i].copy(), t_out, state, _stats(state, t, tableau, reuse, grid.spectral), status, message, record)
 
     def step(limit: int) -> tuple[int, float, float]:
+        t_stop = float(t_out[state.i_out])
         return rodas.advance(
-            model, y, f, t, state.h, float(t_out[state.i_out]), settings.rtol, settings.atol, settings.h_max,
+            model, y, f, t, state.h, t_stop, t_end if dense else t_stop, settings.rtol, settings.atol, settings.h_max,
             settings.h_min, settings.max_steps, state.stats, state.ctrl, *record.buffers(), no_tangent, False, limit,
             *method, *lin,
         )  # fmt: skip
@@ -258,7 +291,7 @@ def integrate(
         at_output = (state.h, state.ctrl.copy(), state.stats.copy(), len(record))
         if params.has_fields:  # a W-method's Jacobian made anew at each output: resumes continue bit for bit
             lin[2][0] = 0.0
-        status = rodas.PAUSED
+        status = rodas.OK if t >= t_out[state.i_out] else rodas.PAUSED  # with dense output a step may hold several frames
         while status in (rodas.RECORD_FULL, rodas.PAUSED):
             if record.full:
                 record.grow()
@@ -277,18 +310,23 @@ def integrate(
         if status != rodas.OK:
             shape_y, shape_f = layout.shape_part(y), layout.shape_part(f)
             raise SolverFailure(*_failure(partial, FAILED, _diagnosis(status, t, state.h, shape_y, shape_f, grid, layout.first)))
-        invalid = _validity(layout.shape_part(y), settings, grid, layout.first)
-        if invalid is not None:
-            raise SolverFailure(*_failure(partial, FAILED, f"solver stopped at t={t:.6g}: {invalid}"))
         if layout.base and wrap_rotation(y[3:6]):  # between steps: the same pose, |theta| <= pi
             f[:] = rhs(y, model.coef, grid.dm, grid.dn, model.ends)
-        Y[state.i_out] = y
-        state.i_out += 1
-        tracker.on_output(t, state.i_out, t_out.size, partial)
-        reason = tracker.should_stop()
+        if dense:
+            i_end = ahead.frames(t, t_out, Y)
+        else:
+            Y[state.i_out], i_end = y, state.i_out + 1
+        valid = _validity(layout.shape_part(Y[state.i_out : i_end]), settings, grid, layout.first) is None
+        for i in range(state.i_out, i_end):
+            invalid = None if valid else _validity(layout.shape_part(Y[i]), settings, grid, layout.first)
+            if invalid is not None:
+                raise SolverFailure(*_failure(partial, FAILED, f"solver stopped at t={t_out[i]:.6g}: {invalid}"))
+            state.i_out = i + 1
+            tracker.on_output(float(t_out[i]), state.i_out, t_out.size, partial)
+            reason = tracker.should_stop()
+            if reason is not None and state.i_out < t_out.size:
+                raise SolverFailure(*_failure(partial, INTERRUPTED, f"run interrupted at t={t_out[i]:.6g} ({reason})"))
         last_poll = time.perf_counter()
-        if reason is not None and state.i_out < t_out.size:
-            raise SolverFailure(*_failure(partial, INTERRUPTED, f"run interrupted at t={t:.6g} ({reason})"))
     return Trajectory(t_out.copy(), Y, t_out, state, _stats(state, t, tableau, reuse, grid.spectral), record=record)
 
 
@@ -334,7 +372,7 @@ def tangent_flow(
     no_record, lin = StepRecord(0).buffers(), rodas.workspace(y.size)
     for k in range(1, times.size):
         status, t, state.h = rodas.advance(
-            model, y, f, t, state.h, float(times[k]), settings.rtol, settings.atol, settings.h_max, settings.h_min,
+            model, y, f, t, state.h, float(times[k]), float(times[k]), settings.rtol, settings.atol, settings.h_max, settings.h_min,
             settings.max_steps, state.stats, state.ctrl, *no_record, W, tangent_error, 0, *_method(tableau, reuse),
             *lin,
         )  # fmt: skip
