@@ -20,6 +20,7 @@ import xarray as xr
 import shapeflow as sf
 from shapeflow.model.coefficients import Expression, ExpressionError
 from shapeflow.io.runfile import ENGINE, checksum
+from shapeflow.model.params import ParameterError
 
 #: A tiny, fast run (N = 20, a few steps).
 TINY = ["--n", "20", "--t-end", "0.002", "--n-out", "4", "--quiet"]
@@ -347,6 +348,19 @@ def test_bad_seed_and_output_interval_are_refused_shortly(tmp_path):
     done = shapeflow("run", "--dt-out", "1e-300", "--out", tmp_path / "r.nc", "--quiet")
     refused(done, "--dt-out")
     assert len(done.stderr) < 300, done.stderr
+
+
+def test_an_output_interval_that_does_not_divide_the_run_is_refused(tmp_path):
+    """``--dt-out 0.003 --t-end 0.01`` was rounded to 3 intervals of 0.00333 without a word; now exit 2
+    naming both options, the nearest divisor and --n-out; in Python ``output_times`` refuses it alike."""
+    from shapeflow.numerics.stepping import output_times
+
+    done = shapeflow("run", "--dt-out", "0.003", "--t-end", "0.01", "--out", tmp_path / "r.nc", "--quiet")
+    refused(done, "--dt-out 0.003 does not divide --t-end 0.01")
+    assert "0.00333333 (3 intervals)" in done.stderr and "--n-out" in done.stderr
+    with pytest.raises(ParameterError, match="dt_out=0.003 does not divide t_end=0.01"):
+        output_times(0.01, dt_out=0.003)
+    assert output_times(1.0, dt_out=0.1).size == 11  # 1 / 0.1 = 10.000000000000002: divides
 
 
 def test_spectrum_refuses_non_finite_eigenvalues():

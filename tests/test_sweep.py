@@ -319,12 +319,16 @@ def test_cli_refuses_bad_input_and_reports_failures(cli, tmp_path):
 
 
 def test_cli_sweep_takes_other_parameters_as_axes_and_reads_records_without_seeds(cli, tmp_path):
+    """--param axes; --seeds without a thermal point is refused by name (it would be ignored: a
+    deterministic point runs once); a record without a seed entry reads as seed 0."""
     runner = CliRunner()
     store = tmp_path / "sweep.zarr"
-    args = ["sweep", "--alpha", "50", "--param", "gR=1e-4:2e-4:2", "--seeds", "3", *FAST_ARGS, "--store", str(store)]
+    args = ["sweep", "--alpha", "50", "--param", "gR=1e-4:2e-4:2", *FAST_ARGS, "--store", str(store)]
+    seeded = runner.invoke(cli, [*args, "--seeds", "3", "--workers", "0", "--quiet"])
+    assert seeded.exit_code == 2 and "--seeds 3 has no effect" in seeded.output and not store.exists()
     done = runner.invoke(cli, [*args, "--workers", "0", "--quiet", "--json"])
     assert done.exit_code == 0, done.output
-    assert json.loads(done.stdout)["report"]["computed"] == 2  # deterministic points: one record whatever --seeds
+    assert json.loads(done.stdout)["report"]["computed"] == 2
     view = xr.open_zarr(store).load()
     assert sorted(view["gR"].values) == [1e-4, 2e-4] and list(view["n_seeds"].values) == [1, 1]
     np.testing.assert_array_equal(view["speed_mean"].values, view["speed"].values)

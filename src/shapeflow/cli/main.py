@@ -275,9 +275,6 @@ def _refuse_unused_solver_options(ctx: typer.Context, params) -> None:
             raise ParameterError(f"{options}: not used by this run: {why}; leave {'it' if len(given) == 1 else 'them'} out")
 
 
-#: Most output intervals of a run (as :func:`shapeflow.numerics.stepping.output_times`).
-MAX_OUTPUTS = 10_000_000
-
 
 class StopOnSignal:
     """Context manager: SIGINT/SIGTERM set ``reason`` (polled by the integrator) instead of killing."""
@@ -395,6 +392,7 @@ def run(
         SolverFailure,
         SolverSettings,
         default_method,
+        intervals_of,
     )
 
     if resume is not None:
@@ -462,11 +460,8 @@ def run(
         settings = SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps, method=chosen, dense_output=dense_output)
         if not (math.isfinite(t_end) and t_end > 0):
             raise ParameterError(f"t_end={t_end} must be finite and > 0")
-        if dt_out is not None and math.isfinite(dt_out) and 0 < dt_out and t_end / dt_out > MAX_OUTPUTS:
-            raise ParameterError(
-                f"--dt-out {dt_out:.3g}: {t_end / dt_out:.3g} output intervals; allowed: at most {MAX_OUTPUTS:.0e} "
-                f"(--dt-out >= {t_end / MAX_OUTPUTS:.3g})"
-            )
+        if dt_out is not None:
+            intervals_of(t_end, dt_out, ("--dt-out", "--t-end", "--n-out"))
         out = check_output(Path("run.nc") if out is None else out, overwrite)
         table = Profiles(profiles)
         table.table(params, grid, t_end)  # every profile checked (finite, positive) before the progress bar; cached

@@ -166,6 +166,11 @@ def sweep(
     if scheduler and workers is not None:
         raise ParameterError("give --workers (local pool) or --scheduler (Dask cluster), not both")
     points = with_seeds(grid_points(axes), seeds)
+    if seeds > 1 and not any(float(p.get("temperature", 0.0)) > 0.0 for p in points):
+        raise ParameterError(
+            f"--seeds {seeds} has no effect: no point is thermal (every --temperature is 0), and a deterministic point "
+            "runs once; give --temperature > 0 or leave --seeds out"
+        )
     SweepStore.check(store, settings)  # nothing is written before every check has passed
     if scheduler:
         executor = DaskExecutor(scheduler)

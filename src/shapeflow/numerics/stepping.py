@@ -191,15 +191,36 @@ def check_n_out(n_out: object, least: int = 1) -> int:
     return int(n_out)
 
 
+def intervals_of(t_end: float, dt_out: float, names: tuple[str, str, str] = ("dt_out", "t_end", "n_out")) -> int:
+    """The number of output intervals of spacing dt_out in [0, t_end], or ParameterError (naming
+    ``names``, the options of dt_out, t_end and n_out) unless dt_out divides t_end (to 1e-9 relative)
+    into at most :data:`MAX_OUTPUTS` intervals: a schedule is never silently rounded."""
+    dt_name, t_name, n_name = names
+    sep = " " if dt_name.startswith("--") else "="  # command-line options or Python arguments
+    given = f"{dt_name}{sep}{dt_out:g}"
+    if not (np.isfinite(dt_out) and 0 < dt_out <= t_end):
+        raise ParameterError(f"{given}: must be in (0, {t_name}{sep}{t_end:g}]")
+    count = t_end / dt_out
+    if count > MAX_OUTPUTS:
+        raise ParameterError(f"{given}: {count:.3g} output intervals; allowed: at most {MAX_OUTPUTS:.0e} "
+                             f"({dt_name} >= {t_end / MAX_OUTPUTS:.3g})".replace("e+0", "e").replace("e+", "e"))  # fmt: skip
+    n = max(1, int(round(count)))
+    if abs(count - n) > 1e-9 * count:
+        raise ParameterError(
+            f"{given} does not divide {t_name}{sep}{t_end:g} ({count:.6g} intervals; frames are never silently moved): "
+            f"give a divisor, e.g. {t_end / n:.6g} ({n} intervals), or {n_name}"
+        )
+    return n
+
+
 def output_times(t_end: float, n_out: int | None = None, dt_out: float | None = None) -> np.ndarray:
-    """Output schedule on [0, t_end]: ``n_out`` intervals, or spacing ``dt_out`` (default 200 intervals)."""
+    """Output schedule on [0, t_end]: ``n_out`` intervals, or spacing ``dt_out``, which must divide
+    t_end (:func:`intervals_of`; default 200 intervals)."""
     if not (np.isfinite(t_end) and t_end > 0):
         raise ParameterError(f"t_end={t_end} must be finite and > 0")
     if n_out is not None and dt_out is not None:
         raise ParameterError("give either n_out or dt_out, not both")
     if dt_out is not None:
-        if not (np.isfinite(dt_out) and 0 < dt_out <= t_end):
-            raise ParameterError(f"dt_out={dt_out} must be in (0, t_end={t_end}]")
-        n_out = max(1, int(round(t_end / dt_out)))
+        n_out = intervals_of(t_end, dt_out)
     n_out = 200 if n_out is None else n_out
     return np.linspace(0.0, t_end, check_n_out(n_out) + 1)
