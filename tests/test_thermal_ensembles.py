@@ -221,3 +221,6 @@ def test_summary_of_a_passive_thermal_run_gives_the_persistence_length_with_its_
     assert ("persistence_length_note" in s) == (advice is not None)
     if advice:
         assert advice in s["persistence_length_note"]
+    if scheme is None and advice is None:  # the plain table: the passive rod's "thermal" (active-rod statistics) is None, not shown
+        keys = [line.split()[0] for line in _shapeflow("summary", str(path)).stdout.splitlines() if line.strip()]
+        assert "persistence_length" in keys and "thermal" not in keys and s["thermal"] is None

@@ -540,7 +540,8 @@ def summary(
     if as_json:
         typer.echo(json.dumps(result))
         return
-    rows = [(key, _shown(value, UNITS.get(key))) for key, value in result.items() if not isinstance(value, dict)]
+    # "thermal" (an active thermal run's statistics) is shown as its thermal.* rows, or not at all when None
+    rows = [(key, _shown(value, UNITS.get(key))) for key, value in result.items() if not isinstance(value, dict) and key != "thermal"]
     rows += [(key, _describe(key, result[key])) for key in ("lyapunov", "lyapunov_spectrum", "floquet", "equipartition") if isinstance(result.get(key), dict)]
     rows += [(f"thermal.{key}", _shown(value, THERMAL_UNITS.get(key))) for key, value in (result.get("thermal") or {}).items()]  # an active thermal run's statistics
     width = max(len(key) for key, _ in rows)  # one column for every key, the longest (thermal.*) included
