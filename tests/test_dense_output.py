@@ -67,9 +67,9 @@ def test_a_dense_run_stopped_ahead_of_its_frames_resumes_to_the_bit(tmp_path):
     params, grid = sf.Params.preset("limit-cycle"), sf.Grid(40)
     settings = SolverSettings(rtol=1e-4, atol=1e-7, dense_output=True)
     full = sf.simulate(params, 0.05, n_out=400, grid=grid, settings=settings)
-    polls = iter(range(1000))
+    polls = iter(range(1000))  # polled after each batch of settings.chunk (20) frames
     with pytest.raises(SolverFailure) as stopped:
-        sf.simulate(params, 0.05, n_out=400, grid=grid, settings=settings, should_stop=lambda: "test" if next(polls) == 150 else None)
+        sf.simulate(params, 0.05, n_out=400, grid=grid, settings=settings, should_stop=lambda: "test" if next(polls) == 7 else None)
     part = stopped.value.dataset
     assert "stepper_step" in part and part.sizes["t"] < 400
     save(part, tmp_path / "part.nc")

@@ -708,13 +708,11 @@ def shape_channel_weights(grid: Grid, params: Params | None = None) -> np.ndarra
     rows 0-3 the trapezoidal weights times P_0..P_3 (for kappa^2), rows 4-5 P_0, P_1 at the cell
     midpoints between blocks i, i+1 (last column unused), rows 6-7 the node weights times P_0,
     P_1 (for the moments of z)."""
-    from numpy.polynomial import legendre
-
     layout = Layout.of(grid, params)
     nodes = layout.nodes
     x = 2.0 * grid.u / grid.L - 1.0
     w = grid.weights
-    P = np.array([legendre.legval(x, np.eye(4)[m]) for m in range(4)])
+    P = np.array([np.ones_like(x), x, 1.5 * x * x - 0.5, (2.5 * x * x - 1.5) * x])  # Legendre P_0 .. P_3
     out = np.zeros((8, nodes.size))
     out[0:4] = (P * w)[:, nodes]
     out[4, :-1] = 1.0

@@ -24,6 +24,7 @@ provided: :func:`jacobian_derivative` raises.
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -231,11 +232,17 @@ class Spectral(NamedTuple):
         return self.yc.shape[0]
 
 
+@functools.lru_cache(maxsize=32)
+def _chebyshev(n: int) -> Chebyshev:
+    """The nodes and matrices of degree n, built once per n (every model of a run's grid asks)."""
+    return Chebyshev(n)
+
+
 def differentiation(grid: Grid) -> np.ndarray:
     """D (N+1, N+1) [1/L]: d/du of the degree-N interpolant on the nodes of a spectral ``grid``."""
     if not grid.spectral:
         raise ParameterError(f"grid discretisation={grid.discretisation!r}: the spectral model needs discretisation='spectral'")
-    return Chebyshev(grid.n).D / grid.L
+    return _chebyshev(grid.n).D / grid.L
 
 
 def spectral(table: CoefficientTable, grid: Grid, t: float, params: Params | None = None, channels: bool = True) -> Spectral:

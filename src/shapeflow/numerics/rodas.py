@@ -668,3 +668,50 @@ def dense_frames(kept, prev, y, f, t, t_out, i, Y, ends_t, ends):
             hermite(ends_t[:k], ends[0 : 2 * k : 2], ends[1 : 2 * k : 2], t_out[i], Y[i])
         i += 1
     return i, k
+
+
+#: Entries of :func:`advance_dense`'s snapshot before the counters: h, ctrl (2), the record's length.
+SNAP_H, SNAP_CTRL, SNAP_REC = 0, 1, 3
+SNAP_STATS = 4
+
+
+@njit(cache=True, error_model="numpy")
+def advance_dense(
+    m, y, f0, t, h, t_out, i_out, Y, ends_t, ends, snap, frame_limit, rtol, atol, h_max, h_min, max_steps, stats, ctrl,
+    rec_t, rec_n, rec, step_limit, gamma, a, C, c, d, order, b, e, max_age, ratio_lo, ratio_hi, err_refresh, lin, ft,
+    kept, prev,
+):  # fmt: skip
+    """Dense output: :func:`advance` towards t_out[-1] with the steps unhindered by the frames, each
+    step's frames filled in Y by :func:`dense_frames` (i_out (1,): the next frame, updated), until
+    ``frame_limit`` frames are done in this call, the last frame, ``step_limit`` accepted steps
+    (PAUSED; <= 0: no limit) or a failure. After every step that made frames, snap (SNAP_STATS +
+    N_STATS,) = (h, ctrl, rec_n, stats) and ends_t, ends (:func:`dense_frames`) hold the stepper
+    as of its last frame, from where a stopped run resumes. The other arguments as for
+    :func:`advance` (no tangent vectors). Returns (status, t, h, k) with k the number of ends in ends."""
+    t_end = t_out[t_out.shape[0] - 1]
+    none = np.empty((0, y.shape[0]))
+    steps_before = stats[S_STEPS]
+    i_first = i_out[0]
+    status, k = OK, 0
+    while i_out[0] < t_out.shape[0]:
+        limit = 0
+        if step_limit > 0:
+            limit = step_limit - (stats[S_STEPS] - steps_before)
+            if limit <= 0:
+                status = PAUSED
+                break
+        status, t, h = advance(m, y, f0, t, h, t_out[i_out[0]], t_end, rtol, atol, h_max, h_min, max_steps, stats, ctrl,
+                               rec_t, rec_n, rec, none, False, limit, gamma, a, C, c, d, order, b, e, max_age, ratio_lo,
+                               ratio_hi, err_refresh, lin, ft, kept, prev)  # fmt: skip
+        if status != OK:
+            break
+        i_out[0], k = dense_frames(kept, prev, y, f0, t, t_out, i_out[0], Y, ends_t, ends)
+        snap[SNAP_H] = h
+        snap[SNAP_CTRL] = ctrl[0]
+        snap[SNAP_CTRL + 1] = ctrl[1]
+        snap[SNAP_REC] = rec_n[0]
+        for q in range(N_STATS):
+            snap[SNAP_STATS + q] = stats[q]
+        if i_out[0] - i_first >= frame_limit:
+            break
+    return status, t, h, k

@@ -162,32 +162,87 @@ class _Pacer:
         return out
 
 
-class _Ahead:
-    """Dense output: the frames interpolated in the stepper's last step
-    (:func:`shapeflow.numerics.rodas.dense_frames`, through the ends of its last two steps: the starts
-    in the workspace's ``kept[3:5]`` and ``prev``, the end the stepper's t, y, f, updated in place),
-    and after them the stepper state's view of those ends (``StepperState.t_step``, ``step``), from
-    where a resume continues. A resumed run starts from it."""
+def _dense_loop(
+    model: object, y: np.ndarray, f: np.ndarray, t_out: np.ndarray, Y: np.ndarray, state: StepperState, record: StepRecord,
+    settings: SolverSettings, method: tuple, lin: tuple[np.ndarray, ...], tracker: Tracker, layout: Layout, grid: Grid,
+    partial: Callable[..., Trajectory],
+) -> float:  # fmt: skip
+    """:func:`integrate`'s loop with dense output: the compiled :func:`shapeflow.numerics.rodas.advance_dense`
+    fills Y's frames, returning every ``settings.chunk`` frames or ~``POLL_S`` of wall time; each
+    batch of frames is checked, then reported to the tracker, then stop requests are polled. The
+    partial trajectories (checkpoints, stops) are the run as of its last frame: the stepper's
+    snapshot there, with the ends of its last two steps (``StepperState.t_step``, ``step``: the run
+    file's ``stepper_step``), from where a resume continues to the bit; a resumed run starts from
+    them. Returns the time reached."""
+    kept, prev = lin[2], lin[3]
+    ends_t, ends = np.empty(3), np.empty((6, y.size))
+    t = float(t_out[state.i_out - 1])
+    if state.t_step is not None:  # resumed ahead of the last frame: the last two steps' ends, in time order
+        k = len(state.t_step)
+        for r in range(k - 1):  # the workspace holds the starts, the latest first
+            kept[3 + r] = state.t_step[k - 2 - r]
+            prev[2 * r : 2 * r + 2] = state.step[2 * (k - 2 - r) : 2 * (k - 1 - r)]
+        y[:], f[:], t = state.step[-2], state.step[-1], state.t_step[-1]
+    snap = np.concatenate([[state.h, *state.ctrl, len(record)], state.stats]).astype(float)  # as of the last frame
+    i_out, pacer, last_poll, ends_k = np.array([state.i_out]), _Pacer(), time.perf_counter(), [0]
 
-    def __init__(self, lin: tuple[np.ndarray, ...], y: np.ndarray, f: np.ndarray, t: float, state: StepperState) -> None:
-        self.kept, self.prev, self.y, self.f, self.state = lin[2], lin[3], y, f, state
-        self.ends_t, self.ends = np.empty(3), np.empty((6, y.size))
-        self.t = t  # the stepper's time: the last of t_step when resumed ahead of the last frame
-        if state.t_step is not None:
-            k = len(state.t_step)
-            for r in range(k - 1):  # the starts, the latest first
-                self.kept[3 + r] = state.t_step[k - 2 - r]
-                self.prev[2 * r : 2 * r + 2] = state.step[2 * (k - 2 - r) : 2 * (k - 1 - r)]
-            y[:], f[:], self.t = state.step[-2], state.step[-1], state.t_step[-1]
+    def as_of_last_frame(status: str, message: str) -> Trajectory:
+        rows = int(snap[rodas.SNAP_REC])
+        step = None if state.step is None else state.step.copy()
+        stepper = StepperState(state.i_out, float(snap[rodas.SNAP_H]), snap[rodas.SNAP_CTRL : rodas.SNAP_CTRL + 2].copy(),
+                               snap[rodas.SNAP_STATS :].astype(np.int64), state.wall_s, state.t_step, step)  # fmt: skip
+        return partial(status, message, stepper, record.upto(float(record.t[rows - 1])))
 
-    def frames(self, t: float, t_out: np.ndarray, Y: np.ndarray) -> int:
-        """Y's frames from ``state.i_out`` on that the last step (ending at t) holds, and the stepper
-        state's view of the steps (none if the step ends at the last frame). Returns the index after them."""
-        i, k = rodas.dense_frames(self.kept, self.prev, self.y, self.f, t, t_out, self.state.i_out, Y, self.ends_t, self.ends)
-        ahead = t != t_out[i - 1]
-        self.state.t_step = tuple(self.ends_t[:k].tolist()) if ahead else None
-        self.state.step = self.ends[: 2 * k] if ahead else None
-        return int(i)
+    def step(limit: int) -> tuple[int, float, float]:
+        status, t_new, h, ends_k[0] = rodas.advance_dense(
+            model, y, f, t, state.h, t_out, i_out, Y, ends_t, ends, snap, settings.chunk, settings.rtol, settings.atol,
+            settings.h_max, settings.h_min, settings.max_steps, state.stats, state.ctrl, *record.buffers(), limit, *method, *lin,
+        )  # fmt: skip
+        return status, t_new, h
+
+    while state.i_out < t_out.size:
+        start = time.perf_counter()
+        if record.full:
+            record.grow()
+        status, t, state.h = pacer.call(step, lambda: int(state.stats[rodas.S_STEPS]))
+        state.wall_s += time.perf_counter() - start
+        made = int(i_out[0]) > state.i_out
+        if made:
+            _frames_done(Y, state, int(i_out[0]), t_out, ends_t, ends, ends_k[0], settings, layout, grid, tracker, as_of_last_frame)
+        if status not in (rodas.OK, rodas.PAUSED, rodas.RECORD_FULL):
+            shape_y, shape_f = layout.shape_part(y), layout.shape_part(f)
+            raise SolverFailure(*_failure(partial, FAILED, _diagnosis(status, t, state.h, shape_y, shape_f, grid, layout.first)))
+        if status == rodas.PAUSED and time.perf_counter() - last_poll >= POLL_S:
+            tracker.on_pause(t)
+        elif not made:
+            continue
+        last_poll = time.perf_counter()
+        reason = tracker.should_stop()
+        if reason is not None and state.i_out < t_out.size:  # back to the last frame, from where a resume continues
+            raise SolverFailure(*_failure(as_of_last_frame, INTERRUPTED, f"run interrupted at t={t_out[state.i_out - 1]:.6g} ({reason})"))
+    return t
+
+
+def _frames_done(
+    Y: np.ndarray, state: StepperState, done: int, t_out: np.ndarray, ends_t: np.ndarray, ends: np.ndarray, k: int,
+    settings: SolverSettings, layout: Layout, grid: Grid, tracker: Tracker, partial: Callable[[str, str], Trajectory],
+) -> None:  # fmt: skip
+    """A dense batch of frames, state.i_out .. done - 1: checked (the run fails at the first invalid
+    one, the frames before it kept), then the stepper state's view of the last steps (none if the
+    last frame is a step end), then each reported to the tracker."""
+    first = state.i_out
+    if _validity(layout.shape_part(Y[first:done]), settings, grid, layout.first) is not None:
+        for i in range(first, done):
+            invalid = _validity(layout.shape_part(Y[i]), settings, grid, layout.first)
+            if invalid is not None:
+                state.i_out = i
+                raise SolverFailure(*_failure(partial, FAILED, f"solver stopped at t={t_out[i]:.6g}: {invalid}"))
+    at_step_end = ends_t[k - 1] == t_out[done - 1]
+    state.t_step = None if at_step_end else tuple(ends_t[:k].tolist())
+    state.step = None if at_step_end else ends[: 2 * k]
+    state.i_out = done
+    for i in range(first, done):
+        tracker.on_output(float(t_out[i]), i + 1, t_out.size, partial)
 
 
 def _record_entry(y: np.ndarray, f: np.ndarray, coef: np.ndarray, grid: Grid, params: Params) -> tuple[np.ndarray, np.ndarray]:
@@ -268,22 +323,24 @@ def integrate(
         record.append(t, *_record_entry(y, f, model.coef, grid, params))
     tracker.on_start(t)
     no_tangent, pacer, lin = np.empty((0, y.size)), _Pacer(), _workspace(y, grid)
-    dense = settings.dense_output and not layout.base  # a base frame's rotation vector is wrapped at the frames
-    ahead = _Ahead(lin, y, f, t, state) if dense else None
-    t = ahead.t if dense else t
-    t_end = float(t_out[-1])
     last_poll = time.perf_counter()
 
-    def partial(status: str, message: str) -> Trajectory:
-        i = state.i_out
-        return Trajectory(t_out[:i].copy(), Y[:i].copy(), t_out, state, _stats(state, t, tableau, reuse, grid.spectral), status, message, record)
+    def partial(status: str, message: str, stepper: StepperState | None = None, rec: StepRecord | None = None) -> Trajectory:
+        """The run so far (as of ``stepper`` and ``rec``, default the live ones)."""
+        at, i = stepper or state, state.i_out
+        t_reached = t if stepper is None else float(t_out[i - 1])
+        return Trajectory(t_out[:i].copy(), Y[:i].copy(), t_out, at, _stats(at, t_reached, tableau, reuse, grid.spectral), status, message,
+                          record if rec is None else rec)  # fmt: skip
+
+    if settings.dense_output and not layout.base:  # (a base frame's rotation vector is wrapped at every frame)
+        t = _dense_loop(model, y, f, t_out, Y, state, record, settings, method, lin, tracker, layout, grid, partial)
+        return Trajectory(t_out.copy(), Y, t_out, state, _stats(state, t, tableau, reuse, grid.spectral), record=record)
 
     def step(limit: int) -> tuple[int, float, float]:
         t_stop = float(t_out[state.i_out])
         return rodas.advance(
-            model, y, f, t, state.h, t_stop, t_end if dense else t_stop, settings.rtol, settings.atol, settings.h_max,
-            settings.h_min, settings.max_steps, state.stats, state.ctrl, *record.buffers(), no_tangent, False, limit,
-            *method, *lin,
+            model, y, f, t, state.h, t_stop, t_stop, settings.rtol, settings.atol, settings.h_max, settings.h_min,
+            settings.max_steps, state.stats, state.ctrl, *record.buffers(), no_tangent, False, limit, *method, *lin,
         )  # fmt: skip
 
     while state.i_out < t_out.size:
@@ -291,7 +348,7 @@ def integrate(
         at_output = (state.h, state.ctrl.copy(), state.stats.copy(), len(record))
         if params.has_fields:  # a W-method's Jacobian made anew at each output: resumes continue bit for bit
             lin[2][0] = 0.0
-        status = rodas.OK if t >= t_out[state.i_out] else rodas.PAUSED  # with dense output a step may hold several frames
+        status = rodas.PAUSED
         while status in (rodas.RECORD_FULL, rodas.PAUSED):
             if record.full:
                 record.grow()
@@ -310,23 +367,18 @@ def integrate(
         if status != rodas.OK:
             shape_y, shape_f = layout.shape_part(y), layout.shape_part(f)
             raise SolverFailure(*_failure(partial, FAILED, _diagnosis(status, t, state.h, shape_y, shape_f, grid, layout.first)))
+        invalid = _validity(layout.shape_part(y), settings, grid, layout.first)
+        if invalid is not None:
+            raise SolverFailure(*_failure(partial, FAILED, f"solver stopped at t={t:.6g}: {invalid}"))
         if layout.base and wrap_rotation(y[3:6]):  # between steps: the same pose, |theta| <= pi
             f[:] = rhs(y, model.coef, grid.dm, grid.dn, model.ends)
-        if dense:
-            i_end = ahead.frames(t, t_out, Y)
-        else:
-            Y[state.i_out], i_end = y, state.i_out + 1
-        valid = _validity(layout.shape_part(Y[state.i_out : i_end]), settings, grid, layout.first) is None
-        for i in range(state.i_out, i_end):
-            invalid = None if valid else _validity(layout.shape_part(Y[i]), settings, grid, layout.first)
-            if invalid is not None:
-                raise SolverFailure(*_failure(partial, FAILED, f"solver stopped at t={t_out[i]:.6g}: {invalid}"))
-            state.i_out = i + 1
-            tracker.on_output(float(t_out[i]), state.i_out, t_out.size, partial)
-            reason = tracker.should_stop()
-            if reason is not None and state.i_out < t_out.size:
-                raise SolverFailure(*_failure(partial, INTERRUPTED, f"run interrupted at t={t_out[i]:.6g} ({reason})"))
+        Y[state.i_out] = y
+        state.i_out += 1
+        tracker.on_output(t, state.i_out, t_out.size, partial)
+        reason = tracker.should_stop()
         last_poll = time.perf_counter()
+        if reason is not None and state.i_out < t_out.size:
+            raise SolverFailure(*_failure(partial, INTERRUPTED, f"run interrupted at t={t:.6g} ({reason})"))
     return Trajectory(t_out.copy(), Y, t_out, state, _stats(state, t, tableau, reuse, grid.spectral), record=record)
 
 
