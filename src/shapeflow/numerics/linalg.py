@@ -2,8 +2,9 @@
 
 Matrices are given by three block diagonals ``lower, diag, upper`` of shape (n, b, b), any block
 size b (taken from the arrays' shapes): the rod's finite volumes have b = :data:`BLOCK` = 6, for
-which the kernels are compiled with the constant size (unrolled); one block (n = 1) of any size is
-a dense LU with partial pivoting (the spectral model, :mod:`shapeflow.model.spectral`).
+which the kernels are compiled with the constant size (unrolled); one block (n = 1) larger than
+that is a dense matrix, inverted by LAPACK and applied by BLAS (the spectral model,
+:mod:`shapeflow.model.spectral`, and slender-body drag, :mod:`shapeflow.model.sbt`).
 ``lower[0]`` and ``upper[n-1]`` are ignored. The factorisation writes only its own
 output arrays: the inputs are left untouched.
 
@@ -118,12 +119,27 @@ def _factor_blocks(lower, diag, upper, Dinv, Lc, Uc, work, piv, b):
 
 
 @njit(cache=True, error_model="numpy")
+def _dense_inverse(A, Dinv):
+    """Dinv[0] = A^{-1} by LAPACK (getrf, getri: numba's np.linalg.inv). Returns False if A is
+    singular or not finite."""
+    if not np.all(np.isfinite(A)):
+        return False
+    try:
+        Dinv[0] = np.linalg.inv(A)
+    except Exception:  # singular
+        return False
+    return True
+
+
+@njit(cache=True, error_model="numpy")
 def bt_factor(lower, diag, upper, Dinv, Lc, Uc, work, piv):
     """Factor the block-tridiagonal matrix into Dinv, Lc, Uc (n, b, b) (see the module text);
-    work (b, b) and piv (b,) int64 are scratch. Returns False if a pivot block is singular or
-    not finite."""
+    work (b, b) and piv (b,) int64 are scratch. One block larger than :data:`BLOCK` is a dense
+    matrix: LAPACK inverts it. Returns False if a pivot block is singular or not finite."""
     if diag.shape[1] == BLOCK:
         return _factor_blocks(lower, diag, upper, Dinv, Lc, Uc, work, piv, BLOCK)
+    if diag.shape[0] == 1 and diag.shape[1] > BLOCK:
+        return _dense_inverse(diag[0], Dinv)
     return _factor_blocks(lower, diag, upper, Dinv, Lc, Uc, work, piv, diag.shape[1])
 
 
@@ -165,6 +181,9 @@ def _solve_any(Dinv, Lc, Uc, x):
 @njit(cache=True, error_model="numpy")
 def bt_solve(Dinv, Lc, Uc, x):
     """Solve A x = rhs in place (x holds rhs on entry, (n*b,)) with the factors of bt_factor."""
+    if Dinv.shape[0] == 1 and Dinv.shape[1] > BLOCK:  # one dense block: a BLAS product
+        x[:] = np.dot(Dinv[0], x)
+        return
     if Dinv.shape[1] != BLOCK:
         _solve_any(Dinv, Lc, Uc, x)
         return
