@@ -472,16 +472,11 @@ def _base_rows(y, coef, ends, V, B01, diag, upper):
 
 
 @njit(cache=True, error_model="numpy")
-def jacobian_into(y, coef, dm, dn, ends, V, B, lower, diag, upper):
-    """Analytic Jacobian d(ydot)/dy as three block diagonals, in place.
-
-    V (N, 6): workspace for the midpoint velocities; B (N, 2, 6, 6): workspace.
-    lower[i] = d ydot_i / d y_{i-1} (lower[0] = 0), diag[i] = d ydot_i / d y_i,
-    upper[i] = d ydot_i / d y_{i+1} (upper[-1] = 0); each (n_blocks, 6, 6).
-    """
+def midpoint_blocks_into(y, coef, dm, ends, B):
+    """B (N, 2, 6, 6): d(v, Omega)_k / d(w, Pi) of the left (B[k, 0]) and right (B[k, 1]) node of
+    midpoint k, written where that node carries unknowns (the rest left as it was)."""
     n = dm.shape[0]
     lo, hi = first_node(ends), last_node(ends, n)
-    midpoint_velocities(y, coef, dm, ends, V)
     P = np.empty(3)
     F = np.empty(3)
     M = np.empty(3)
@@ -508,6 +503,14 @@ def jacobian_into(y, coef, dm, dn, ends, V, B, lower, diag, upper):
         if k + 1 <= hi:
             _midpoint_block(P, F, M, H, coef, r, 1.0, dm[k], ig, B[k, 1])
 
+
+@njit(cache=True, error_model="numpy")
+def assemble_into(y, coef, dm, dn, ends, V, B, lower, diag, upper):
+    """The block diagonals of d(ydot)/dy (see :func:`jacobian_into`) from the midpoint velocities V
+    (N, 6) and their derivatives B (N, 2, 6, 6) (:func:`midpoint_blocks_into`): the rates' own
+    dependence on y at fixed V plus their dependence through V."""
+    n = dm.shape[0]
+    lo, hi = first_node(ends), last_node(ends, n)
     nbase = base_blocks(ends)
     nb = hi - lo + 1 + nbase
     lower[:, :, :] = 0.0
@@ -556,6 +559,19 @@ def jacobian_into(y, coef, dm, dn, ends, V, B, lower, diag, upper):
             diag[i, 3:6, :] = 0.0
             lower[i, 3:6, :] = 0.0
             upper[i, 3:6, :] = 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def jacobian_into(y, coef, dm, dn, ends, V, B, lower, diag, upper):
+    """Analytic Jacobian d(ydot)/dy as three block diagonals, in place.
+
+    V (N, 6): workspace for the midpoint velocities; B (N, 2, 6, 6): workspace.
+    lower[i] = d ydot_i / d y_{i-1} (lower[0] = 0), diag[i] = d ydot_i / d y_i,
+    upper[i] = d ydot_i / d y_{i+1} (upper[-1] = 0); each (n_blocks, 6, 6).
+    """
+    midpoint_velocities(y, coef, dm, ends, V)
+    midpoint_blocks_into(y, coef, dm, ends, B)
+    assemble_into(y, coef, dm, dn, ends, V, B, lower, diag, upper)
 
 
 @njit(cache=True, error_model="numpy")
