@@ -20,8 +20,12 @@ from scipy.spatial.transform import Rotation
 import shapeflow as sf
 from shapeflow.model import dynamics, sbt
 from shapeflow.model.hydro import rigid_resistance, rpy_coefficients
-from shapeflow.model.initial import from_fields
+from shapeflow.model.initial import from_fields, paper
 from shapeflow.model.params import ParameterError, Params
+from shapeflow.model.rod import StepRecord
+from shapeflow.numerics import rodas
+from shapeflow.numerics.stepping import SolverSettings
+from shapeflow.solve.integrate import _method
 
 ASPECT = 0.01
 
@@ -159,8 +163,59 @@ def test_jvp_is_the_derivative_of_the_rhs():
     e = 1e-6
     fd = (sbt.rate(m, y + e * w) - sbt.rate(m, y - e * w)) / (2 * e)
     np.testing.assert_allclose(J @ w, fd, rtol=0, atol=1e-6 * np.abs(fd).max())
-    difference = sbt.timed_jacobian(m)(0.0, y)  # the runs' Jacobian
-    assert np.linalg.norm(difference - J) < 1e-5 * np.linalg.norm(J)
+
+
+def test_analytic_jacobian_is_the_exact_one():
+    """The runs' O(N^2) Jacobian (sbt.dense_jacobian_into: the rod's banded terms, the mobility times
+    the force density's derivative, the tangents of the local correction and the rigid motions of the
+    midpoints after each node) equals the complex-step one at a bent, twisted state: measured 9e-17 of
+    its norm. The mobility's shape derivative alone, which a Jacobian with the mobility frozen at the
+    shape leaves out, is 1.4e-9 of the norm at the U-shape (N = 30) and moves its slow eigenvalues by up
+    to 76 / T (0 -> -29, -217 -> -293): such a Jacobian fails both checks; and the steppers' Jacobian
+    in a one-block workspace is this one."""
+    grid = sf.Grid(30)
+    params = Params(alpha=50.0, beta=1.0, hydro="sbt", aspect=ASPECT)
+    m = sbt.model_of(params, grid)
+    y = _bent_state(grid, twist=0.2)
+    exact, analytic = sbt.jacobian_dense(params, grid, y), sbt.timed_jacobian(m)(0.0, y)
+    assert np.linalg.norm(analytic - exact) < 1e-13 * np.linalg.norm(exact)
+    slow = [np.sort_complex(np.linalg.eigvals(J))[-6:] for J in (exact, analytic)]  # the largest real parts
+    np.testing.assert_allclose(slow[1], slow[0], rtol=1e-8, atol=1e-6)
+    lin, _, _ = rodas.workspace(y.size, y.size)
+    sbt._analytic_jacobian_of(m, y, lin[1, 0])
+    np.testing.assert_array_equal(lin[1, 0], analytic)
+
+
+def test_compiled_steppers_run_the_dense_jacobian_to_the_reference():
+    """RODAS5 (which needs the exact Jacobian) and the W-method ROS34PW2 in the compiled stepper with the
+    model's dense Jacobian (one block, LAPACK-inverted; the strategies of benchmarks/bench_sbt.py) and the
+    package's BDF path: the U-shape at N = 20 to t = 0.02 at rtol 1e-6 ends within 1e-5 of BDF at rtol
+    1e-10 (measured max |Pi - Pi_ref| / max |Pi_ref| = 1.5e-7, 2.1e-6 and 3.5e-6), and RODAS5 takes at
+    most 1.5 times the steps of the local drag's run (81; with the local block Jacobian, strategy (a),
+    its steps collapse)."""
+    grid, t_end = sf.Grid(20), 0.02
+    params = Params.preset("u-shape", hydro="sbt", aspect=ASPECT)
+
+    def error(y, ref):
+        return np.abs(y.reshape(-1, 6)[:, 4:] - ref.reshape(-1, 6)[:, 4:]).max() / np.abs(ref.reshape(-1, 6)[:, 4:]).max()
+
+    def bdf(rtol, atol):
+        return sf.simulate(params, t_end, n_out=1, grid=grid, settings=SolverSettings(rtol=rtol, atol=atol))["state"].values
+
+    ref = bdf(1e-10, 1e-13)
+    assert error(bdf(1e-6, 1e-9), ref) < 1e-5
+    for tableau in (rodas.RODAS5, rodas.ROS34PW2):
+        m, y = sbt.model_of(params, grid), paper(grid, 1e-3, None)
+        f, stats = sbt.rate(m, y), np.zeros(rodas.N_STATS, dtype=np.int64)
+        status, t, _ = rodas.advance(
+            m, y, f, 0.0, 1e-7, t_end, 1e-6, 1e-9, math.inf, 1e-14, 100_000, stats, np.zeros(2), *StepRecord(0).buffers(),
+            np.empty((0, y.size)), False, 0, *_method(tableau, rodas.default_reuse(tableau)), *rodas.workspace(y.size, y.size),
+        )  # fmt: skip
+        assert status == rodas.OK and t == t_end
+        assert error(y, ref) < 1e-5, tableau.name
+        if tableau is rodas.RODAS5:
+            local = sf.simulate(Params.preset("u-shape"), t_end, n_out=1, grid=grid)
+            assert stats[rodas.S_STEPS] <= 1.5 * local.attrs["stat_n_steps"]
 
 
 def test_u_shape_speed_converges_with_n():

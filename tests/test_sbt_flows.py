@@ -68,9 +68,10 @@ def test_stress_free_rod_moves_with_the_flow_as_with_local_drag():
 def test_jvp_with_fields_is_the_derivative_of_the_rhs():
     """A bent rod in a flow and under gravity: the complex-step J w (through the cells' lab poses and
     the base frame's block) equals a centred difference of the right-hand side (measured 9e-10 of the
-    largest rate: the difference's O(e^2)), and the runs' difference Jacobian equals the exact one
-    (measured 1.3e-8 relative: forward differences of relative step 1e-7). Tolerances as tests/test_sbt.py's
-    for the rod without fields."""
+    largest rate: the difference's O(e^2)), and the runs' analytic Jacobian equals the exact one but for
+    the fields' dependence of the cells on the pose, which it leaves out as the local drag's does
+    (measured 5.4e-11 relative; without fields it is exact, tests/test_sbt.py). Tolerances as
+    tests/test_sbt.py's for the rod without fields."""
     grid = sf.Grid(20)
     params = Params(alpha=50.0, hydro="sbt", aspect=ASPECT, flow=GRADIENT, gravity=(0.5, -1.0, 2.0))
     layout = Layout.of(grid, params)
@@ -82,8 +83,8 @@ def test_jvp_with_fields_is_the_derivative_of_the_rhs():
     fd = (sbt.rate(m, y + e * w) - sbt.rate(m, y - e * w)) / (2 * e)
     np.testing.assert_allclose(J @ w, fd, rtol=0, atol=1e-6 * np.abs(fd).max())
     assert np.abs(J[:6, :3]).max() > 0.5  # the base's rate feels its position: the flow at the cells (|G| = 1)
-    difference = sbt.timed_jacobian(m)(0.0, y)
-    assert np.linalg.norm(difference - J) < 1e-5 * np.linalg.norm(J)
+    analytic = sbt.timed_jacobian(m)(0.0, y)
+    assert np.linalg.norm(analytic - J) < 1e-9 * np.linalg.norm(J)
 
 
 # ----------------------------------------------------------------------------

@@ -255,7 +255,7 @@ UNUSED_BY = (
     ),
     (
         lambda params: params.hydro == "sbt", ("method", "dense_output"),
-        "--hydro sbt runs scipy's BDF with a dense difference Jacobian, as the mobility couples every node "
+        "--hydro sbt runs scipy's BDF with an analytic dense Jacobian, as the mobility couples every node "
         "(--rtol, --atol and --max-steps apply to it)",
     ),
     (

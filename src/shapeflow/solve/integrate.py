@@ -441,11 +441,11 @@ def _failure(partial: Callable[[str, str], Trajectory], status: str, message: st
 
 # ----------------------------------------------------------------------------
 # Slender-body drag (docs/theory.md, "Slender-body theory in the integrator"): the
-# mobility couples all nodes, so the Jacobian is dense; BDF reuses it over many
-# steps, which a Rosenbrock method (a fresh exact Jacobian every step) cannot.
+# mobility couples all nodes, so the Jacobian is dense; BDF reuses it and its LU
+# over many steps, where the Rosenbrock methods need more LUs (the measurements).
 # ----------------------------------------------------------------------------
 
-SBT_METHOD = "BDF (scipy, orders 1-5, dense output), dense Jacobian by forward differences, dense LU"
+SBT_METHOD = "BDF (scipy, orders 1-5, dense output), analytic dense Jacobian, dense LU"
 #: Thread-count setters of the OpenBLAS builds that numpy and scipy bundle (as threadpoolctl finds them).
 _BLAS_THREADS = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads", "openblas_set_num_threads")
 
@@ -485,7 +485,7 @@ def _integrate_sbt(
     tracker: Tracker,
 ) -> Trajectory:
     """:func:`integrate` for ``params.hydro == 'sbt'``: scipy's BDF on the model of
-    :mod:`shapeflow.model.sbt` with its dense difference Jacobian (:func:`shapeflow.model.sbt.timed_jacobian`), frames from BDF's dense output, the
+    :mod:`shapeflow.model.sbt` with its analytic dense Jacobian (:func:`shapeflow.model.sbt.timed_jacobian`), frames from BDF's dense output, the
     step record after every accepted step. A resumed run restarts BDF at its last frame, and so does a
     run with a base frame (flow or gravity) at an output where its rotation vector is wrapped to
     |theta| <= pi (:func:`shapeflow.model.fields.wrap_rotation`)."""
