@@ -181,7 +181,7 @@ def test_analytic_jacobian_is_the_exact_one():
     assert np.linalg.norm(analytic - exact) < 1e-13 * np.linalg.norm(exact)
     slow = [np.sort_complex(np.linalg.eigvals(J))[-6:] for J in (exact, analytic)]  # the largest real parts
     np.testing.assert_allclose(slow[1], slow[0], rtol=1e-8, atol=1e-6)
-    lin, _, _ = rodas.workspace(y.size, y.size)
+    lin = rodas.workspace(y.size, y.size)[0]
     sbt._analytic_jacobian_of(m, y, lin[1, 0])
     np.testing.assert_array_equal(lin[1, 0], analytic)
 
@@ -208,7 +208,7 @@ def test_compiled_steppers_run_the_dense_jacobian_to_the_reference():
         m, y = sbt.model_of(params, grid), paper(grid, 1e-3, None)
         f, stats = sbt.rate(m, y), np.zeros(rodas.N_STATS, dtype=np.int64)
         status, t, _ = rodas.advance(
-            m, y, f, 0.0, 1e-7, t_end, 1e-6, 1e-9, math.inf, 1e-14, 100_000, stats, np.zeros(2), *StepRecord(0).buffers(),
+            m, y, f, 0.0, 1e-7, t_end, t_end, 1e-6, 1e-9, math.inf, 1e-14, 100_000, stats, np.zeros(2), *StepRecord(0).buffers(),
             np.empty((0, y.size)), False, 0, *_method(tableau, rodas.default_reuse(tableau)), *rodas.workspace(y.size, y.size),
         )  # fmt: skip
         assert status == rodas.OK and t == t_end
