@@ -532,7 +532,7 @@ def plot(results: dict, path: Path) -> None:
     from matplotlib.ticker import NullFormatter
 
     panels = [key.split(" ") for key in results["references"]]
-    fig, axes = plt.subplots(2, len(panels), figsize=(3.4 * len(panels), 6.8), squeeze=False)
+    fig, axes = plt.subplots(2, len(panels), figsize=(3.4 * len(panels), 7.4), squeeze=False)
     sizes = sorted({p["N"] for p in results["points"].values() if p.get("discretisation", "finite-volume") == "finite-volume"})
     for j, (case, k) in enumerate(panels):
         ref = results["references"][f"{case} {k}"]
@@ -569,9 +569,9 @@ def plot(results: dict, path: Path) -> None:
     for ax in axes.ravel():
         for h, lab in zip(*ax.get_legend_handles_labels()):
             handles.setdefault(lab, h)
-    fig.legend(handles.values(), handles.keys(), loc="lower center", ncol=7, fontsize=8, frameon=False)
+    fig.legend(handles.values(), handles.keys(), loc="lower center", ncol=5, fontsize=8, frameon=False)
     fig.suptitle(f"Work-precision, {results['command']} (medians of interleaved repeats; shared 2-core machine: timings indicative)", fontsize=9)
-    fig.tight_layout(rect=(0, 0.09, 1, 1))
+    fig.tight_layout(rect=(0, 0.13, 1, 1))
     fig.savefig(path, dpi=100)
 
 
