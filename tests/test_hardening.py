@@ -363,6 +363,16 @@ def test_an_output_interval_that_does_not_divide_the_run_is_refused(tmp_path):
     assert output_times(1.0, dt_out=0.1).size == 11  # 1 / 0.1 = 10.000000000000002: divides
 
 
+def test_slender_body_drag_refuses_a_grid_beyond_its_dense_bound(tmp_path):
+    """``--hydro sbt --n 2000`` would build a dense 12 000 x 12 000 Jacobian and factor it every few
+    steps (hours); it is refused at once, naming --n and the bound, and writes nothing."""
+    from shapeflow.model import sbt
+
+    done = shapeflow("run", "--hydro", "sbt", "--n", str(2 * sbt.MAX_N), "--t-end", "0.001", "--out", tmp_path / "r.nc")
+    refused(done, f"N={2 * sbt.MAX_N} (--n): hydro='sbt' allows N <= {sbt.MAX_N}")
+    assert not (tmp_path / "r.nc").exists()
+
+
 def test_spectrum_refuses_non_finite_eigenvalues():
     refused(shapeflow("stability", "spectrum", "--alpha", "1e308"), "not finite")
 

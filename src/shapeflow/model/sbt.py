@@ -134,9 +134,16 @@ def _check(params: Params, table: CoefficientTable) -> None:
         raise ParameterError("hydro='sbt' with a profile of gT: SBT sets the translational drag (from gT and the aspect ratio)")
 
 
+#: The largest N for SBT: its mobility is dense (O(N^2) memory and work a right-hand side) and its
+#: Jacobian's factorisation O(N^3): 80 ms a step at N = 400 (benchmarks/bench_sbt.py), ~1 s at 1000.
+MAX_N = 1000
+
+
 def slender(table: CoefficientTable, grid: Grid, t: float, params: Params, channels: bool = True) -> Slender:
     """The SBT model of ``grid`` with coefficients ``table`` at time t [T] (``params.hydro`` = 'sbt')."""
     _check(params, table)
+    if grid.n > MAX_N:
+        raise ParameterError(f"N={grid.n} (--n): hydro='sbt' allows N <= {MAX_N} (a dense mobility and Jacobian; about 1 s a step at N = {MAX_N})")
     base = rod_model.rod(table, grid, t, params, channels)
     ratio, gT = local_drag_ratio(params.aspect), params.gT
     base.coef[GTP] = ratio * gT  # the approximate Jacobian's local drag
