@@ -105,10 +105,14 @@ def test_in_process_interruption_and_resume_is_exact():
 
 
 def test_unstable_setting_fails_with_a_diagnosis_and_a_valid_partial_file(tmp_path):
+    """alpha = 1e6 at N = 10 tears the rod apart before the first output (strain 190 at t = 1.5e-5);
+    the stepper ground on for 30 s to its step-size floor, the validity being checked at outputs only.
+    Now the check at the first pause between outputs stops it, naming max_strain and the node."""
     out = tmp_path / "unstable.nc"
     result = runner.invoke(app, ["run", "--alpha", "1e6", "--n", "10", "--t-end", "0.1", "--out", str(out), "--quiet"])
     assert result.exit_code == 3
     assert "t=" in result.stderr and "h=" in result.stderr and "node" in result.stderr
+    assert "between outputs" in result.stderr and "max_strain=0.5" in result.stderr
     ds = sf.load(out)
     assert ds.attrs["status"] == "failed"
     assert np.all(np.isfinite(ds["Pi"].values))

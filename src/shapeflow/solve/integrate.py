@@ -72,6 +72,16 @@ def _validity(y: np.ndarray, settings: SolverSettings, grid: Grid, first: int = 
     return f"the state left the model's validity (strain |h - e1| > max_strain={settings.max_strain:g}): {_worst(strain.reshape(-1), grid, first)}"
 
 
+def _check_between_outputs(
+    y: np.ndarray, t: float, h: float, settings: SolverSettings, layout: Layout, grid: Grid, partial: Callable[..., Trajectory]
+) -> None:
+    """At a pause between outputs: a state already outside the model's validity stops the run there
+    (the frames so far kept), rather than after the stepper has ground on to its step-size floor."""
+    invalid = _validity(layout.shape_part(y), settings, grid, layout.first)
+    if invalid is not None:
+        raise SolverFailure(*_failure(partial, FAILED, f"solver stopped at t={t:.6g} (last step h={h:.3g}), between outputs: {invalid}"))
+
+
 def _model(table: CoefficientTable, grid: Grid, t: float, params: Params | None, channels: bool = True):
     """The compiled model of ``grid``'s discretisation: the finite-volume rod or the spectral one."""
     if grid.spectral:
@@ -213,6 +223,7 @@ def _dense_loop(
             shape_y, shape_f = layout.shape_part(y), layout.shape_part(f)
             raise SolverFailure(*_failure(partial, FAILED, _diagnosis(status, t, state.h, shape_y, shape_f, grid, layout.first)))
         if status == rodas.PAUSED and time.perf_counter() - last_poll >= POLL_S:
+            _check_between_outputs(y, t, state.h, settings, layout, grid, as_of_last_frame)
             tracker.on_pause(t)
         elif not made:
             continue
@@ -355,6 +366,7 @@ def integrate(
             status, t, state.h = pacer.call(step, lambda: int(state.stats[rodas.S_STEPS]))
             if status == rodas.PAUSED and time.perf_counter() - last_poll >= POLL_S:
                 last_poll = time.perf_counter()
+                _check_between_outputs(y, t, state.h, settings, layout, grid, partial)
                 tracker.on_pause(t)
                 reason = tracker.should_stop()
                 if reason is not None:  # back to the last output, from where a resume continues (exactly: see integrate)
