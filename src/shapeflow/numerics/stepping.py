@@ -39,7 +39,7 @@ class SolverSettings:
     rtol, atol: local error tolerances (per component: atol + rtol max(|y_n|, |y_n+1|), RMS norm).
     h0: first step; h_max: largest step (default: no limit); h_min: step-collapse limit.
     max_steps: step budget (accepted + rejected) for the whole run.
-    max_strain: largest |h - e1| component accepted at an output (beyond it the harmonic
+    max_strain: largest |h - e1| component accepted at an output and at the stepper's pauses between outputs (beyond it the harmonic
         elasticity of the model is meaningless and the run stops as failed).
     chunk: outputs between progress reports.
     method: the Rosenbrock method, one of :data:`shapeflow.numerics.rodas.ALL_METHODS` (the W-methods
