@@ -18,8 +18,8 @@ import pytest
 import xarray as xr
 
 import shapeflow as sf
-from shapeflow.model.coefficients import Expression, ExpressionError
 from shapeflow.io.runfile import ENGINE, checksum
+from shapeflow.model.coefficients import Expression, ExpressionError
 from shapeflow.model.params import ParameterError
 
 #: A tiny, fast run (N = 20, a few steps).
@@ -477,8 +477,8 @@ def test_python_m_shapeflow_and_the_public_api_still_work():
 def test_reproduce_prints_the_numbers_table(monkeypatch, tmp_path):
     from typer.testing import CliRunner
 
-    from shapeflow.paper import reproduce
     from shapeflow.cli.main import app
+    from shapeflow.paper import reproduce
 
     rows = [
         reproduce.Row("alpha_c", "SM", "4 pi^2", 39.478, 39.4784176, 1.06e-5, "1e-4", "ok"),
