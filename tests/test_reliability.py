@@ -262,6 +262,7 @@ def test_fuzzed_cli_never_crashes_and_writes_nothing_on_refusal(tmp_path, choice
         assert sf.load(out).attrs["status"] == "complete"
 
 
+@pytest.mark.slow  # wall-clock bounds: in the serial stage, not beside the parallel workers (1.50 s there once)
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_signal_stops_a_run_between_outputs_within_a_second_with_progress_in_logs(tmp_path, sig, code):
     """--t-end 1e9 with the default 200 outputs: no output is ever reached, yet the run reports
