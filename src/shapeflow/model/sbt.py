@@ -338,7 +338,7 @@ def _pair_derivatives(X, G, wq, delta, k, A, B):
     """For every midpoint j != k: A[j] = d(M_kj G_j) / dX_j and B[j] = A[j] hat(X_j) + M_kj hat(G_j)
     (3, 3 each, lab components; M_kj the RPY term of :func:`mobility_apply`): the change of the
     velocity sum at k when midpoint j moves rigidly, X_j + dc + dPhi x X_j, G_j + dPhi x G_j,
-    is A[j] dc - B[j] dPhi. The derivatives of (c_I, c_RR) in |R|^2 by complex steps of :func:`_rpy_pair`."""
+    is A[j] dc - B[j] dPhi. The derivatives of (c_I, c_RR) in |R|^2 by complex steps of ``_rpy_pair``."""
     n = X.shape[0]
     self_i = 4.0 / (3.0 * delta)
     Mh = np.empty((3, 3))
@@ -370,7 +370,7 @@ def _pair_derivatives(X, G, wq, delta, k, A, B):
 def _node_motions(y, cf, dm, ends, Q, X, Gam):
     """Gam (N-1, 6, 6): the rigid motion (dc, dPhi) (lab components) of the midpoints after node i
     (1 <= i <= N-1; Gam[i-1]) per unit change of its (w, Pi), dc the move of midpoint i, dPhi the
-    turn about it: complex steps of :func:`_next_midpoint` from midpoint i - 1."""
+    turn about it: complex steps of ``_next_midpoint`` from midpoint i - 1."""
     n = dm.shape[0]
     Qc = np.empty((1, 3, 3), dtype=np.complex128)
     Xc = np.empty((1, 3), dtype=np.complex128)
@@ -404,8 +404,8 @@ def dense_jacobian_into(y, coef, cf, dm, dn, ends, corr, wq, par, B, J):
     :func:`shapeflow.model.dynamics.assemble_into` with the SBT velocities) + d(ydot)/dv dv/dy, with
     dv/dy = P db/dy (P of :func:`frame_mobility`, b the force density, banded in y) + the shape's
     part: the tangents of the local correction, and the node's (w, Pi) moving the midpoints after it
-    rigidly (:func:`_node_motions`), which by Euclidean invariance changes the velocity at k by the
-    pairs that straddle the node only (:func:`_pair_derivatives`; prefix sums over j, O(N^2)).
+    rigidly (``_node_motions``), which by Euclidean invariance changes the velocity at k by the
+    pairs that straddle the node only (``_pair_derivatives``; prefix sums over j, O(N^2)).
     coef: the rod's table (the local drag's field terms of the base frame), cf: SBT's (translational
     drag rows 1: the translational rows of the midpoint blocks B (N, 2, 6, 6, workspace) are db/dy).
     As for the local drag, the fields' dependence of the cells on the pose is left out."""

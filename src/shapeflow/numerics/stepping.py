@@ -39,17 +39,18 @@ class SolverSettings:
     rtol, atol: local error tolerances (per component: atol + rtol max(|y_n|, |y_n+1|), RMS norm).
     h0: first step; h_max: largest step (default: no limit); h_min: step-collapse limit.
     max_steps: step budget (accepted + rejected) for the whole run.
-    max_strain: largest |h - e1| component accepted at an output and at the stepper's pauses between outputs (beyond it the harmonic
-        elasticity of the model is meaningless and the run stops as failed).
+    max_strain: largest |h - e1| component accepted at an output and at the stepper's pauses
+        between outputs (beyond it the harmonic elasticity of the model is meaningless and the run
+        stops as failed).
     chunk: outputs between progress reports.
     method: the Rosenbrock method, one of :data:`shapeflow.numerics.rodas.ALL_METHODS` (the W-methods
         ros34pw2, ros34pw3 keep a Jacobian over several steps, :func:`shapeflow.numerics.rodas.default_reuse`).
         Settings made without settings given pick it by :func:`default_method` (ros34pw2 with
         flow or gravity); settings given keep theirs.
-    dense_output: frames interpolated within the steps (cubic Hermite between the ends of a step,
-        :func:`shapeflow.numerics.rodas.hermite`), so that the frames no longer limit the steps;
-        False: every frame is a step end. Runs with a base frame (flow, gravity) and the SBT
-        drag step to every frame either way.
+    dense_output: frames interpolated within the steps, so that the frames no longer limit the
+        steps (the Hermite polynomial of degree 5 through the last two steps' ends, by the
+        function :func:`shapeflow.numerics.rodas.hermite`); False: every frame is a step end. Runs
+        with a base frame (flow, gravity) and the SBT drag step to every frame either way.
     """
 
     rtol: float = 1e-6
