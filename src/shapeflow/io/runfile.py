@@ -231,6 +231,12 @@ def settings_of(ds: xr.Dataset) -> SolverSettings:
     return SolverSettings(**values)
 
 
+def stepper_of(ds: xr.Dataset) -> StepperState:
+    """The :class:`StepperState` stored in a run Dataset (with ``stepper_step`` where dense output left
+    the stepper ahead of its last frame)."""
+    return StepperState.from_dict(config_of(ds)["stepper"], ds["stepper_step"].values if "stepper_step" in ds else None)
+
+
 def _plain(value: object) -> object:
     """An attribute value as plain Python (NetCDF gives numpy scalars and arrays back)."""
     return value.tolist() if isinstance(value, (np.ndarray, np.generic)) else value
@@ -375,7 +381,7 @@ def _check_metadata(ds: xr.Dataset, path: Path) -> None:
     try:
         params, grid = params_of(ds), grid_of(ds)
         settings_of(ds)
-        StepperState.from_dict(config["stepper"], ds["stepper_step"].values if "stepper_step" in ds else None)
+        stepper_of(ds)
         schedule = (float(config["schedule"]["t_end"]), int(config["schedule"]["n_out"]))
     except (KeyError, ValueError, TypeError, AttributeError) as exc:
         raise FileFormatError(f"{path}: damaged run metadata (config_json: {type(exc).__name__}: {exc})") from None

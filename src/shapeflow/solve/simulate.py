@@ -14,6 +14,7 @@ from shapeflow.io.runfile import (
     profiles_of,
     record_of,
     settings_of,
+    stepper_of,
     to_dataset,
     trajectory_bytes,
 )
@@ -28,7 +29,6 @@ from shapeflow.numerics.stepping import (
     INTERRUPTED,
     SolverFailure,
     SolverSettings,
-    StepperState,
     Trajectory,
     default_method,
     output_times,
@@ -159,7 +159,7 @@ def resume(
         tracker = tracker_of(progress, None, None, should_stop, settings.chunk, tracker)
         seed = int(ds.attrs["thermal_seed"])
         return thermal_dataset(params, grid, t_out, None, seed, settings, tracker, checkpoint, checkpoint_every, resume_from=ds)
-    stepper = StepperState.from_dict(config["stepper"], ds["stepper_step"].values if "stepper_step" in ds else None)
+    stepper = stepper_of(ds)
     h, Pi = ds["h"].values, ds["Pi"].values
     done = np.array([pack(h[k], Pi[k], grid, params) for k in range(ds.sizes["t"])])
     if "base_theta" in ds:  # the base frame's block, stored exactly
