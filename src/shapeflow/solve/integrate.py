@@ -72,14 +72,15 @@ def _validity(y: np.ndarray, settings: SolverSettings, grid: Grid, first: int = 
     return f"the state left the model's validity (strain |h - e1| > max_strain={settings.max_strain:g}): {_worst(strain.reshape(-1), grid, first)}"
 
 
-def _check_between_outputs(
-    y: np.ndarray, t: float, h: float, settings: SolverSettings, layout: Layout, grid: Grid, partial: Callable[..., Trajectory]
+def _check_valid(
+    y: np.ndarray, where: str, settings: SolverSettings, layout: Layout, grid: Grid, partial: Callable[..., Trajectory]
 ) -> None:
-    """At a pause between outputs: a state already outside the model's validity stops the run there
-    (the frames so far kept), rather than after the stepper has ground on to its step-size floor."""
+    """Stop the run as failed (the frames so far kept) if the state y is outside the model's validity;
+    ``where`` ("t=..." and more) goes into the message. Checked at every output, and at the pauses
+    between outputs so that the stepper does not grind on to its step-size floor."""
     invalid = _validity(layout.shape_part(y), settings, grid, layout.first)
     if invalid is not None:
-        raise SolverFailure(*_failure(partial, FAILED, f"solver stopped at t={t:.6g} (last step h={h:.3g}), between outputs: {invalid}"))
+        raise SolverFailure(*_failure(partial, FAILED, f"solver stopped at {where}: {invalid}"))
 
 
 def _model(table: CoefficientTable, grid: Grid, t: float, params: Params | None, channels: bool = True):
@@ -223,7 +224,7 @@ def _dense_loop(
             shape_y, shape_f = layout.shape_part(y), layout.shape_part(f)
             raise SolverFailure(*_failure(partial, FAILED, _diagnosis(status, t, state.h, shape_y, shape_f, grid, layout.first)))
         if status == rodas.PAUSED and time.perf_counter() - last_poll >= POLL_S:
-            _check_between_outputs(y, t, state.h, settings, layout, grid, as_of_last_frame)
+            _check_valid(y, f"t={t:.6g} (last step h={state.h:.3g}), between outputs", settings, layout, grid, as_of_last_frame)
             tracker.on_pause(t)
         elif not made:
             continue
@@ -244,10 +245,8 @@ def _frames_done(
     first = state.i_out
     if _validity(layout.shape_part(Y[first:done]), settings, grid, layout.first) is not None:
         for i in range(first, done):
-            invalid = _validity(layout.shape_part(Y[i]), settings, grid, layout.first)
-            if invalid is not None:
-                state.i_out = i
-                raise SolverFailure(*_failure(partial, FAILED, f"solver stopped at t={t_out[i]:.6g}: {invalid}"))
+            state.i_out = i  # the frames before the first invalid one are kept
+            _check_valid(Y[i], f"t={t_out[i]:.6g}", settings, layout, grid, partial)
     at_step_end = ends_t[k - 1] == t_out[done - 1]
     state.t_step = None if at_step_end else tuple(ends_t[:k].tolist())
     state.step = None if at_step_end else ends[: 2 * k]
@@ -366,7 +365,7 @@ def integrate(
             status, t, state.h = pacer.call(step, lambda: int(state.stats[rodas.S_STEPS]))
             if status == rodas.PAUSED and time.perf_counter() - last_poll >= POLL_S:
                 last_poll = time.perf_counter()
-                _check_between_outputs(y, t, state.h, settings, layout, grid, partial)
+                _check_valid(y, f"t={t:.6g} (last step h={state.h:.3g}), between outputs", settings, layout, grid, partial)
                 tracker.on_pause(t)
                 reason = tracker.should_stop()
                 if reason is not None:  # back to the last output, from where a resume continues (exactly: see integrate)
@@ -379,9 +378,7 @@ def integrate(
         if status != rodas.OK:
             shape_y, shape_f = layout.shape_part(y), layout.shape_part(f)
             raise SolverFailure(*_failure(partial, FAILED, _diagnosis(status, t, state.h, shape_y, shape_f, grid, layout.first)))
-        invalid = _validity(layout.shape_part(y), settings, grid, layout.first)
-        if invalid is not None:
-            raise SolverFailure(*_failure(partial, FAILED, f"solver stopped at t={t:.6g}: {invalid}"))
+        _check_valid(y, f"t={t:.6g}", settings, layout, grid, partial)
         if layout.base and wrap_rotation(y[3:6]):  # between steps: the same pose, |theta| <= pi
             f[:] = rhs(y, model.coef, grid.dm, grid.dn, model.ends)
         Y[state.i_out] = y
@@ -553,9 +550,7 @@ def _integrate_sbt(
         while state.i_out < t_out.size and t_out[state.i_out] <= bdf.t:
             i = state.i_out
             Y[i] = dense(t_out[i]) if t_out[i] < bdf.t else bdf.y
-            invalid = _validity(layout.shape_part(Y[i]), settings, grid, layout.first)
-            if invalid is not None:
-                raise SolverFailure(*_failure(partial, FAILED, f"solver stopped at t={t_out[i]:.6g}: {invalid}"))
+            _check_valid(Y[i], f"t={t_out[i]:.6g}", settings, layout, grid, partial)
             wrapped = layout.base and wrap_rotation(Y[i, 3:6])  # the same pose, |theta| <= pi
             state.i_out += 1
             state.wall_s += time.perf_counter() - start
