@@ -21,6 +21,7 @@ from shapeflow.analysis.attractors import CLASSES
 from shapeflow.cli import sweep as cli_sweep
 from shapeflow.io.runfile import FileFormatError
 from shapeflow.model.params import ParameterError
+from shapeflow.numerics.stepping import SolverSettings
 from shapeflow.solve import stability
 from shapeflow.sweep import driver as sw
 
@@ -101,6 +102,18 @@ def test_keys_hash_parameters_and_settings():
     assert key != sw.point_key({"alpha": 50.0, "beta": 1e-12}, FAST)
     assert key != sw.point_key(p, sw.SweepSettings(t_end=0.05, n=16, n_out=101))
     assert sw.SweepSettings.from_dict(json.loads(json.dumps(FAST.as_dict()))) == FAST
+
+
+def test_the_keys_of_stores_made_before_a_solver_field_existed_stay():
+    """Compatibility: the settings and point keys that the version before dense output wrote
+    (commit 0b1c57d~1: ``sweep --alpha 0:40:2 --n 10 --t-end 0.05 --n-out 50``). A solver field
+    added later, at its default, must not change them: a rerun would recompute every stored point."""
+    settings = sw.SweepSettings(t_end=0.05, n=10, n_out=50)
+    assert settings.key() == "268ac978dc9a2a7bf9077cd1"
+    assert sw.point_key({"alpha": 0.0}, settings) == "d9aa5909b1d4cfa6190fb279"
+    assert sw.point_key({"alpha": 40.0}, settings) == "38abcd779d43e94b240bbb90"
+    dense = sw.SweepSettings(t_end=0.05, n=10, n_out=50, solver=SolverSettings(dense_output=True))
+    assert dense.key() != settings.key() and sw.SweepSettings.from_dict(dense.as_dict()) == dense
 
 
 def test_run_point_is_pure():

@@ -189,7 +189,9 @@ class SweepSettings:
         Grid(self.n)  # validates n
 
     def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """The fields, the solver's by :meth:`SolverSettings.as_dict` (a solver field added later
+        enters only away from its default, so the keys of the stores made before it stay)."""
+        return {**asdict(self), "solver": self.solver.as_dict()}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> SweepSettings:
