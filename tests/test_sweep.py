@@ -331,6 +331,40 @@ def test_cli_refuses_bad_input_and_reports_failures(cli, tmp_path):
     assert no_store.exit_code == 2
 
 
+def test_cli_sweep_runs_the_spectral_grid_and_the_chosen_stepper_and_refuses_what_they_do_not_cover(cli, tmp_path):
+    """--discretisation spectral --method ros34pw2 --dense-output reach every point's run: the
+    U-shape's stored centre-of-mass speed at N = 16 agrees with the spectral run's at N = 24 to 1.3e-6
+    (measured; the reconstruction's quadrature on 17 nodes), which the finite volumes at the same N
+    miss by 6%; thermal points with --method or --dense-output,
+    and points the spectral model does not cover, are refused before anything is written."""
+    from shapeflow import Grid, Params, simulate
+    from shapeflow.analysis.summary import summary
+
+    runner = CliRunner()
+    args = ["sweep", "--alpha", "50", "--t-end", "0.3", "--n", "16", "--n-out", "300", "--workers", "0", "--quiet", "--json"]
+    chosen = ["--discretisation", "spectral", "--method", "ros34pw2", "--dense-output"]
+    done = runner.invoke(cli, [*args, *chosen, "--store", str(tmp_path / "spectral.zarr")])
+    assert done.exit_code == 0, done.output
+    spectral_speed = float(xr.open_zarr(tmp_path / "spectral.zarr")["speed"].values.item())
+    settings = json.loads(xr.open_zarr(tmp_path / "spectral.zarr").attrs["settings_json"])
+    assert settings["discretisation"] == "spectral" and settings["solver"]["method"] == "ros34pw2" and settings["solver"]["dense_output"]
+    fv = runner.invoke(cli, [*args, "--store", str(tmp_path / "fv.zarr")])
+    assert fv.exit_code == 0, fv.output
+    fv_speed = float(xr.open_zarr(tmp_path / "fv.zarr")["speed"].values.item())
+    converged = summary(simulate(Params.preset("u-shape"), 0.3, n_out=300, grid=Grid(24, discretisation="spectral")))["com_speed"]
+    assert abs(spectral_speed - converged) < 5e-6 * converged and abs(fv_speed - converged) > 0.05 * converged
+    refused = {
+        "--dense-output: not used by the thermal points": ["--temperature", "0:1:2", "--dense-output"],
+        "--method: not used by the thermal points": ["--temperature", "0.5", "--method", "rodas4"],
+        "--discretisation spectral, a point of the sweep: discretisation='spectral'": ["--temperature", "0:1:2", "--discretisation", "spectral"],
+        "grid spacing='clustered' with discretisation='spectral'": ["--discretisation", "spectral", "--spacing", "clustered"],
+    }
+    for message, extra in refused.items():
+        result = runner.invoke(cli, [*args, *extra, "--store", str(tmp_path / "refused.zarr")])
+        assert result.exit_code == 2 and message in result.output, (extra, result.output)
+        assert not (tmp_path / "refused.zarr").exists()
+
+
 def test_cli_sweep_takes_other_parameters_as_axes_and_reads_records_without_seeds(cli, tmp_path):
     """--param axes; --seeds without a thermal point is refused by name (it would be ignored: a
     deterministic point runs once); a record without a seed entry reads as seed 0."""

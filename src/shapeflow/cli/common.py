@@ -95,6 +95,29 @@ def check_output_folder(path: Path, option: str = "--out") -> Path:
 OVERWRITE_HELP = "Replace an existing output file (without it an existing file is refused)."
 
 
+#: Help of ``--dense-output`` (run, sweep; docs/performance.md, "Dense output").
+DENSE_OUTPUT_HELP = (
+    "Interpolate the frames within the steps (Hermite, fifth order through the last two steps) instead of ending "
+    "a step at every frame: fewer steps where the frames are denser than the steps need (the limit cycle's 1200 "
+    "frames at --rtol 1e-3: 2.4x fewer). The frames' stiff strains then carry the interpolation error, and the "
+    "stored velocities with them (U-shape at --rtol 1e-3: 5% against 0.005%; 3e-6 at the default --rtol). "
+    "Not with --flow, --gravity, --hydro sbt or --temperature > 0, which step to every frame."
+)
+
+#: Help of ``--method`` (run, sweep), without its default.
+METHOD_HELP = (
+    "Time stepper: rodas5 (order 5), rodas4 (order 4), or the Rosenbrock-W methods ros34pw2 (order 3) and "
+    "ros34pw3 (order 4, 3 with an old Jacobian), which keep the Jacobian over steps; not with --temperature > 0 "
+    "(fixed steps)"
+)
+
+#: Help of ``--discretisation`` (run, sweep).
+DISCRETISATION_HELP = (
+    "Discretisation in u: finite-volume (second order) or spectral (Chebyshev collocation on N intervals, "
+    "spectral accuracy for smooth shapes; free ends, uniform coefficients, local drag, temperature 0 only)."
+)
+
+
 #: Sign conventions of the activities (docs/theory.md, "The model"): either sign is physical.
 SIGNS = {
     "alpha": "f = e1 x (alpha Pi + ...); negative values are physical (the opposite force) and accepted",

@@ -20,7 +20,10 @@ from shapeflow.cli import steady as cli_steady
 from shapeflow.cli import sweep as cli_sweep
 from shapeflow.cli import viz as cli_viz
 from shapeflow.cli.common import (
+    DENSE_OUTPUT_HELP,
+    DISCRETISATION_HELP,
     EXIT_SOLVER,
+    METHOD_HELP,
     OVERWRITE_HELP,
     SIGNS,
     check_drag_law,
@@ -161,15 +164,6 @@ FIXED_BY_THE_FILE = (
     "n_out", "dt_out", "ic", "seed", "max_steps", "temperature", "thermal_scheme", "left", "right", "tip_force", "tip_torque",
     "tip_load", "tangential_force", "drag_ratio", "rot_drag_ratio", "flow", "gravity", "dense_output",
 )  # fmt: skip
-
-#: Help of ``run --dense-output`` (docs/performance.md, "Dense output").
-DENSE_OUTPUT_HELP = (
-    "Interpolate the frames within the steps (Hermite, fifth order through the last two steps) instead of ending "
-    "a step at every frame: fewer steps where the frames are denser than the steps need (the limit cycle's 1200 "
-    "frames at --rtol 1e-3: 2.4x fewer). The frames' stiff strains then carry the interpolation error, and the "
-    "stored velocities with them (U-shape at --rtol 1e-3: 5% against 0.005%; 3e-6 at the default --rtol). "
-    "Not with --flow, --gravity, --hydro sbt or --temperature > 0, which step to every frame."
-)
 
 #: Help of the options of ``run`` for the ends, the tip loads and the drag anisotropy
 #: (docs/theory.md, "Ends and loads"); unset, they keep the preset's value or the paper's.
@@ -325,20 +319,11 @@ def run(
     gravity: Annotated[Optional[str], typer.Option(help=LOAD_HELP["gravity"])] = None,
     n: Annotated[int, typer.Option(help="Grid intervals N.")] = 100,
     spacing: Annotated[str, typer.Option(help="Grid spacing: uniform or clustered.")] = "uniform",
-    discretisation: Annotated[
-        str, typer.Option(
-            help="Discretisation in u: finite-volume (second order) or spectral (Chebyshev collocation on N intervals, "
-            "spectral accuracy for smooth shapes; free ends, uniform coefficients, local drag, temperature 0 only)."
-        )
-    ] = "finite-volume",
+    discretisation: Annotated[str, typer.Option(help=DISCRETISATION_HELP)] = "finite-volume",
     rtol: Annotated[float, typer.Option(help="Relative tolerance.")] = 1e-6,
     atol: Annotated[float, typer.Option(help="Absolute tolerance.")] = 1e-9,
     method: Annotated[
-        Optional[str], typer.Option(
-            help="Time stepper: rodas5 (order 5), rodas4 (order 4), or the Rosenbrock-W methods ros34pw2 (order 3) and "
-            f"ros34pw3 (order 4, 3 with an old Jacobian), which keep the Jacobian over steps [default: {METHOD}; "
-            f"{FIELDS_METHOD} with --flow or --gravity]; not with --hydro sbt (BDF) or --temperature > 0 (fixed steps)."
-        )
+        Optional[str], typer.Option(help=f"{METHOD_HELP} [default: {METHOD}; {FIELDS_METHOD} with --flow or --gravity]; not with --hydro sbt (BDF).")
     ] = None,
     dense_output: Annotated[
         bool, typer.Option(help=DENSE_OUTPUT_HELP)

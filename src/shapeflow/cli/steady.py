@@ -99,8 +99,8 @@ def steady_command(
     shape dynamics, reached along its branch from the straight rod's threshold or from --start."""
     if ctx.invoked_subcommand is not None:
         return
-    from shapeflow.solve import steady
     from shapeflow.io.runfile import load
+    from shapeflow.solve import steady
 
     run = load(start) if start is not None else None  # a missing or foreign file: exit 2
     found = steady.steady_state(_params(shape, alpha, delta), shape, model, n, size, run, stability)

@@ -18,12 +18,16 @@ from typing import Annotated
 import typer
 
 from shapeflow.cli.common import (
+    DENSE_OUTPUT_HELP,
+    DISCRETISATION_HELP,
     EXIT_SOLVER,
+    METHOD_HELP,
     OVERWRITE_HELP,
     check_output,
     fail,
     refuse_bad_input,
 )
+from shapeflow.cli.defaults import METHOD
 
 EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
 
@@ -120,6 +124,10 @@ def sweep(
     rtol: Annotated[float, typer.Option(help="Relative tolerance.")] = 1e-6,
     atol: Annotated[float, typer.Option(help="Absolute tolerance.")] = 1e-9,
     max_steps: Annotated[int, typer.Option(help="Step budget per run.")] = 5_000_000,
+    spacing: Annotated[str, typer.Option(help="Grid spacing: uniform or clustered.")] = "uniform",
+    discretisation: Annotated[str, typer.Option(help=DISCRETISATION_HELP)] = "finite-volume",
+    method: Annotated[str | None, typer.Option(help=f"{METHOD_HELP} [default: {METHOD}].")] = None,
+    dense_output: Annotated[bool, typer.Option(help=DENSE_OUTPUT_HELP)] = False,
     lyapunov_t: Annotated[
         float, typer.Option(help="Run length of the Lyapunov exponent per point [T] (0: none).")
     ] = 0.0,
@@ -159,9 +167,9 @@ def sweep(
     counts = {name: spec_count(spec, name) for name, spec in specs.items()}
     check_size({**counts, "seeds": max(seeds, 1)})  # before any value is built
     axes = {name: parse_values(spec, name) for name, spec in specs.items()}
+    solver = SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps, dense_output=dense_output, **({} if method is None else {"method": method}))
     settings = SweepSettings(
-        t_end=t_end, n=n, n_out=n_out, solver=SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps),
-        lyapunov_t=lyapunov_t,
+        t_end=t_end, n=n, n_out=n_out, solver=solver, lyapunov_t=lyapunov_t, spacing=spacing, discretisation=discretisation,
     )  # fmt: skip
     if scheduler and workers is not None:
         raise ParameterError("give --workers (local pool) or --scheduler (Dask cluster), not both")
@@ -171,6 +179,7 @@ def sweep(
             f"--seeds {seeds} has no effect: no point is thermal (every --temperature is 0), and a deterministic point "
             "runs once; give --temperature > 0 or leave --seeds out"
         )
+    _refuse_unsupported(points, settings, method is not None)
     SweepStore.check(store, settings)  # nothing is written before every check has passed
     if scheduler:
         executor = DaskExecutor(scheduler)
@@ -199,6 +208,28 @@ def sweep(
         )
     if report.failed:
         fail(f"{report.failed} points failed; their diagnoses are in {store} (message, history)", EXIT_SOLVER)
+
+
+def _refuse_unsupported(points: list[dict[str, float]], settings, method_given: bool) -> None:
+    """Refuse (ParameterError) the stepper options that a point's model would ignore or refuse:
+    --method and --dense-output with thermal points (fixed steps), --discretisation spectral with a
+    point that the spectral model does not cover (:func:`shapeflow.model.spectral.check_supported`)."""
+    from shapeflow.model import spectral
+    from shapeflow.model.params import ParameterError, Params
+    from shapeflow.sweep.driver import split_seed
+
+    given = [flag for flag, on in (("--method", method_given), ("--dense-output", settings.solver.dense_output)) if on]
+    if given and any(float(p.get("temperature", 0.0)) > 0.0 for p in points):
+        raise ParameterError(
+            f"{', '.join(given)}: not used by the thermal points (--temperature > 0), which take fixed steps with the "
+            "thermal stepper; leave them out, or sweep the deterministic points (--temperature 0) on their own"
+        )
+    if settings.grid().spectral:
+        for point in points:
+            try:
+                spectral.check_supported(Params(**split_seed(point)[0]))
+            except ParameterError as refused:
+                raise ParameterError(f"--discretisation spectral, a point of the sweep: {refused}") from None
 
 
 def _param_specs(items: list[str]) -> dict[str, str]:

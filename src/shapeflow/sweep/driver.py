@@ -165,7 +165,8 @@ class SweepSettings:
     t_end [T]: run length; n: grid intervals; n_out: output intervals; solver: time stepping;
     classifier: attractor thresholds; kymograph_t, kymograph_u: size of the stored kappa(t, u)
     sample over the classifier's window; lyapunov_t [T]: run length of the Lyapunov exponent
-    continued from t_end (0: not computed).
+    continued from t_end (0: not computed); spacing, discretisation: the grid's
+    (:class:`shapeflow.model.grid.Grid`).
     """
 
     t_end: float = 0.5
@@ -176,6 +177,8 @@ class SweepSettings:
     kymograph_t: int = 64
     kymograph_u: int = 21
     lyapunov_t: float = 0.0
+    spacing: str = "uniform"
+    discretisation: str = "finite-volume"
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.t_end) and self.t_end > 0):
@@ -186,12 +189,18 @@ class SweepSettings:
         for name in ("kymograph_t", "kymograph_u"):
             if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 2:
                 raise ParameterError(f"{name}={getattr(self, name)} must be an integer >= 2")
-        Grid(self.n)  # validates n
+        self.grid()  # validates n, spacing and discretisation
+
+    def grid(self) -> Grid:
+        """The grid of every point's run."""
+        return Grid(self.n, spacing=self.spacing, discretisation=self.discretisation)
 
     def as_dict(self) -> dict[str, Any]:
-        """The fields, the solver's by :meth:`SolverSettings.as_dict` (a solver field added later
-        enters only away from its default, so the keys of the stores made before it stay)."""
-        return {**asdict(self), "solver": self.solver.as_dict()}
+        """The fields, the solver's by :meth:`SolverSettings.as_dict`; a field added later enters
+        only away from its default (:data:`_LATER_DEFAULTS`), so the keys of the stores made
+        before it stay."""
+        d = {**asdict(self), "solver": self.solver.as_dict()}
+        return {k: v for k, v in d.items() if _LATER_DEFAULTS.get(k, ...) != v}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> SweepSettings:
@@ -202,6 +211,10 @@ class SweepSettings:
 
     def key(self) -> str:
         return _digest(self.as_dict())
+
+
+#: The fields of :class:`SweepSettings` added after stores existed, with their defaults.
+_LATER_DEFAULTS = {"spacing": "uniform", "discretisation": "finite-volume"}
 
 
 def _digest(obj: object) -> str:
@@ -275,7 +288,7 @@ def run_point(params: Mapping[str, float], settings: SweepSettings, attempt: int
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            ds = simulate(p, settings.t_end, n_out=settings.n_out, grid=Grid(settings.n), settings=settings.solver, seed=seed)
+            ds = simulate(p, settings.t_end, n_out=settings.n_out, grid=settings.grid(), settings=settings.solver, seed=seed)
             if p.temperature > 0.0:
                 record.update(status="ok", message="ok", **_thermal_outcome(ds, settings))
             else:
