@@ -365,6 +365,34 @@ def test_cli_sweep_runs_the_spectral_grid_and_the_chosen_stepper_and_refuses_wha
         assert not (tmp_path / "refused.zarr").exists()
 
 
+def test_cli_sweep_thermal_scheme_runs_that_stepper_for_the_thermal_points(cli, tmp_path):
+    """sweep --thermal-scheme midpoint-redraw: the thermal point's stored equipartition is that of
+    the Python run with that scheme (to the bit), not the default's; the option is refused without
+    a thermal point, and with an active thermal point (the redraw erases an active shape's fast modes)."""
+    from shapeflow import Grid, Params
+    from shapeflow.analysis.summary import thermal_summary
+    from shapeflow.numerics.stepping import output_times
+    from shapeflow.solve.brownian import thermal_dataset
+    from shapeflow.solve.simulate import initial_state
+
+    runner = CliRunner()
+    args = ["sweep", "--temperature", "0.5", "--t-end", "0.02", "--n", "12", "--n-out", "20", "--workers", "0", "--quiet"]
+    stored = {}
+    for scheme in ("midpoint-redraw", None):
+        store = tmp_path / f"{scheme}.zarr"
+        done = runner.invoke(cli, [*args, *([] if scheme is None else ["--thermal-scheme", scheme]), "--store", str(store)])
+        assert done.exit_code == 0, done.output
+        stored[scheme] = float(xr.open_zarr(store)["equipartition_bending"].values.item())
+    params, grid = Params(temperature=0.5), Grid(12)
+    run = thermal_dataset(params, grid, output_times(0.02, 20), initial_state(grid, "paper", 0, params=params), 0, SolverSettings(), scheme="midpoint-redraw")
+    assert stored["midpoint-redraw"] == thermal_summary(run)["equipartition"]["bending"][0] != stored[None]
+    for extra, message in ((["--temperature", "0"], "--thermal-scheme needs a point at --temperature > 0"),
+                           (["--alpha", "0:50:2"], "is for passive rods, and this one is active (--alpha 50)")):  # fmt: skip
+        refused = runner.invoke(cli, [*args, *extra, "--thermal-scheme", "midpoint-redraw", "--store", str(tmp_path / "no.zarr")])
+        assert refused.exit_code == 2 and message in refused.output, refused.output
+        assert not (tmp_path / "no.zarr").exists()
+
+
 def test_cli_sweep_takes_other_parameters_as_axes_and_reads_records_without_seeds(cli, tmp_path):
     """--param axes; --seeds without a thermal point is refused by name (it would be ignored: a
     deterministic point runs once); a record without a seed entry reads as seed 0."""

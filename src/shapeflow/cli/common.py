@@ -118,6 +118,30 @@ DISCRETISATION_HELP = (
 )
 
 
+#: Help of ``--thermal-scheme`` (run, sweep).
+THERMAL_SCHEME_HELP = (
+    "Stepper of the thermal model [default: shifted-euler: active rods; biased at persistence lengths <~ 5 L]; "
+    "midpoint-redraw: the passive rod's Boltzmann distribution at strong noise (it erases the fast modes of an "
+    "active shape: not for active rods)."
+)
+
+
+def refuse_redraw_if_active(scheme: str | None, active: dict[str, float]) -> None:
+    """Refuse (ParameterError) a thermal scheme that redraws the fast modes
+    (:data:`shapeflow.numerics.stochastic.REDRAWN`) for an active rod; ``active``: its nonzero
+    activities, {the option that set it: value}."""
+    from shapeflow.model.params import ParameterError
+    from shapeflow.numerics.stochastic import REDRAWN
+
+    if scheme in REDRAWN and active:
+        shown = ", ".join(f"{flag} {value:g}" for flag, value in active.items())
+        raise ParameterError(
+            f"--thermal-scheme {scheme} is for passive rods, and this one is active ({shown}): it redraws the fast "
+            "modes from the passive Boltzmann distribution, erasing what an active shape has in them (docs: Thermal "
+            "fluctuations); leave --thermal-scheme out (shifted-euler) for an active rod"
+        )
+
+
 #: Sign conventions of the activities (docs/theory.md, "The model"): either sign is physical.
 SIGNS = {
     "alpha": "f = e1 x (alpha Pi + ...); negative values are physical (the opposite force) and accepted",

@@ -26,11 +26,13 @@ from shapeflow.cli.common import (
     METHOD_HELP,
     OVERWRITE_HELP,
     SIGNS,
+    THERMAL_SCHEME_HELP,
     check_drag_law,
     check_output,
     fail,
     parse_expression,
     refuse_bad_input,
+    refuse_redraw_if_active,
 )
 from shapeflow.cli.defaults import FIELDS_METHOD, METHOD, PRESET_T_END, T_END
 from shapeflow.model.params import ACTIVITIES, ASPECT_RANGE, PRESETS, ParameterError
@@ -345,7 +347,7 @@ def run(
     ] = 0.0,
     thermal_scheme: Annotated[
         Optional[str],
-        typer.Option(help="Stepper of the thermal model [default: shifted-euler: active rods; biased at persistence lengths <~ 5 L]; midpoint-redraw: the passive rod's Boltzmann distribution at strong noise (it erases the fast modes of an active shape: not for active rods). Needs --temperature > 0."),
+        typer.Option(help=f"{THERMAL_SCHEME_HELP} Needs --temperature > 0."),
     ] = None,
     max_steps: Annotated[int, typer.Option(help="Step budget of the whole run.")] = 5_000_000,
     out: Annotated[Optional[Path], typer.Option(help="Output NetCDF file [default: run.nc, or the resumed file].")] = None,
@@ -430,16 +432,7 @@ def run(
         params = params.replace(temperature=temperature) if temperature > 0.0 else params
         _refuse_unused_solver_options(ctx, params)
         active = {name: getattr(params, name) for name in (*ACTIVITIES, "p") if getattr(params, name) != 0.0}
-        if thermal_scheme is not None and active:
-            from shapeflow.numerics.stochastic import REDRAWN
-
-            if thermal_scheme in REDRAWN:
-                shown = ", ".join(f"{_flag(name)} {value:g}" for name, value in active.items())
-                raise ParameterError(
-                    f"--thermal-scheme {thermal_scheme} is for passive rods, and this one is active ({shown}): it redraws "
-                    "the fast modes from the passive Boltzmann distribution, erasing what an active shape has in them "
-                    "(docs: Thermal fluctuations); leave --thermal-scheme out (shifted-euler) for an active rod"
-                )
+        refuse_redraw_if_active(thermal_scheme, {_flag(name): value for name, value in active.items()})
         grid = Grid(n=n, spacing=spacing, discretisation=discretisation)
         chosen = default_method(params.has_fields) if method is None else method
         settings = SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps, method=chosen, dense_output=dense_output)

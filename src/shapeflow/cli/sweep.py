@@ -23,9 +23,11 @@ from shapeflow.cli.common import (
     EXIT_SOLVER,
     METHOD_HELP,
     OVERWRITE_HELP,
+    THERMAL_SCHEME_HELP,
     check_output,
     fail,
     refuse_bad_input,
+    refuse_redraw_if_active,
 )
 from shapeflow.cli.defaults import METHOD
 
@@ -128,6 +130,7 @@ def sweep(
     discretisation: Annotated[str, typer.Option(help=DISCRETISATION_HELP)] = "finite-volume",
     method: Annotated[str | None, typer.Option(help=f"{METHOD_HELP} [default: {METHOD}].")] = None,
     dense_output: Annotated[bool, typer.Option(help=DENSE_OUTPUT_HELP)] = False,
+    thermal_scheme: Annotated[str | None, typer.Option(help=f"{THERMAL_SCHEME_HELP} Needs a point at --temperature > 0.")] = None,
     lyapunov_t: Annotated[
         float, typer.Option(help="Run length of the Lyapunov exponent per point [T] (0: none).")
     ] = 0.0,
@@ -170,6 +173,7 @@ def sweep(
     solver = SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps, dense_output=dense_output, **({} if method is None else {"method": method}))
     settings = SweepSettings(
         t_end=t_end, n=n, n_out=n_out, solver=solver, lyapunov_t=lyapunov_t, spacing=spacing, discretisation=discretisation,
+        **({} if thermal_scheme is None else {"thermal_scheme": thermal_scheme}),
     )  # fmt: skip
     if scheduler and workers is not None:
         raise ParameterError("give --workers (local pool) or --scheduler (Dask cluster), not both")
@@ -179,7 +183,7 @@ def sweep(
             f"--seeds {seeds} has no effect: no point is thermal (every --temperature is 0), and a deterministic point "
             "runs once; give --temperature > 0 or leave --seeds out"
         )
-    _refuse_unsupported(points, settings, method is not None)
+    _refuse_unsupported(points, settings, method is not None, thermal_scheme is not None)
     SweepStore.check(store, settings)  # nothing is written before every check has passed
     if scheduler:
         executor = DaskExecutor(scheduler)
@@ -210,20 +214,27 @@ def sweep(
         fail(f"{report.failed} points failed; their diagnoses are in {store} (message, history)", EXIT_SOLVER)
 
 
-def _refuse_unsupported(points: list[dict[str, float]], settings, method_given: bool) -> None:
+def _refuse_unsupported(points: list[dict[str, float]], settings, method_given: bool, scheme_given: bool) -> None:
     """Refuse (ParameterError) the stepper options that a point's model would ignore or refuse:
-    --method and --dense-output with thermal points (fixed steps), --discretisation spectral with a
-    point that the spectral model does not cover (:func:`shapeflow.model.spectral.check_supported`)."""
+    --method and --dense-output with thermal points (fixed steps), --thermal-scheme without one or
+    a redrawing scheme with an active one, --discretisation spectral with a point that the spectral
+    model does not cover (:func:`shapeflow.model.spectral.check_supported`)."""
     from shapeflow.model import spectral
-    from shapeflow.model.params import ParameterError, Params
+    from shapeflow.model.params import ACTIVITIES, ParameterError, Params
     from shapeflow.sweep.driver import split_seed
 
+    thermal = [split_seed(p)[0] for p in points if float(p.get("temperature", 0.0)) > 0.0]
     given = [flag for flag, on in (("--method", method_given), ("--dense-output", settings.solver.dense_output)) if on]
-    if given and any(float(p.get("temperature", 0.0)) > 0.0 for p in points):
+    if given and thermal:
         raise ParameterError(
             f"{', '.join(given)}: not used by the thermal points (--temperature > 0), which take fixed steps with the "
             "thermal stepper; leave them out, or sweep the deterministic points (--temperature 0) on their own"
         )
+    if scheme_given and not thermal:
+        raise ParameterError("--thermal-scheme needs a point at --temperature > 0 (the deterministic model has no thermal stepper)")
+    for values in thermal:
+        active = {f"--{k}" if k in ACTIVITIES else f"--param {k}=": v for k, v in values.items() if k in (*ACTIVITIES, "p") and v != 0.0}
+        refuse_redraw_if_active(settings.thermal_scheme, active)
     if settings.grid().spectral:
         for point in points:
             try:

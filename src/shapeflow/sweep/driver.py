@@ -54,7 +54,8 @@ from shapeflow.io.runfile import FileFormatError, write_atomic
 from shapeflow.model.grid import Grid
 from shapeflow.model.params import ACTIVITIES, CHOICES, VECTORS, ParameterError, Params
 from shapeflow.numerics.stepping import SolverFailure, SolverSettings, check_n_out
-from shapeflow.solve.brownian import BrownianFailure
+from shapeflow.numerics.stochastic import SCHEMES
+from shapeflow.solve.brownian import DEFAULT_SCHEME, BrownianFailure
 from shapeflow.solve.simulate import simulate
 
 SCHEMA_VERSION = 1
@@ -166,7 +167,8 @@ class SweepSettings:
     classifier: attractor thresholds; kymograph_t, kymograph_u: size of the stored kappa(t, u)
     sample over the classifier's window; lyapunov_t [T]: run length of the Lyapunov exponent
     continued from t_end (0: not computed); spacing, discretisation: the grid's
-    (:class:`shapeflow.model.grid.Grid`).
+    (:class:`shapeflow.model.grid.Grid`); thermal_scheme: the stepper of the thermal points
+    (:data:`shapeflow.numerics.stochastic.SCHEMES`).
     """
 
     t_end: float = 0.5
@@ -179,6 +181,7 @@ class SweepSettings:
     lyapunov_t: float = 0.0
     spacing: str = "uniform"
     discretisation: str = "finite-volume"
+    thermal_scheme: str = DEFAULT_SCHEME
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.t_end) and self.t_end > 0):
@@ -190,6 +193,8 @@ class SweepSettings:
             if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 2:
                 raise ParameterError(f"{name}={getattr(self, name)} must be an integer >= 2")
         self.grid()  # validates n, spacing and discretisation
+        if self.thermal_scheme not in SCHEMES:
+            raise ParameterError(f"thermal_scheme={self.thermal_scheme!r}; allowed: {', '.join(SCHEMES)}")
 
     def grid(self) -> Grid:
         """The grid of every point's run."""
@@ -214,7 +219,7 @@ class SweepSettings:
 
 
 #: The fields of :class:`SweepSettings` added after stores existed, with their defaults.
-_LATER_DEFAULTS = {"spacing": "uniform", "discretisation": "finite-volume"}
+_LATER_DEFAULTS = {"spacing": "uniform", "discretisation": "finite-volume", "thermal_scheme": DEFAULT_SCHEME}
 
 
 def _digest(obj: object) -> str:
@@ -288,7 +293,8 @@ def run_point(params: Mapping[str, float], settings: SweepSettings, attempt: int
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            ds = simulate(p, settings.t_end, n_out=settings.n_out, grid=settings.grid(), settings=settings.solver, seed=seed)
+            ds = simulate(p, settings.t_end, n_out=settings.n_out, grid=settings.grid(), settings=settings.solver, seed=seed,
+                          thermal_scheme=settings.thermal_scheme if p.temperature > 0.0 else None)  # fmt: skip
             if p.temperature > 0.0:
                 record.update(status="ok", message="ok", **_thermal_outcome(ds, settings))
             else:
