@@ -82,6 +82,21 @@ def test_gradient_velocities_are_the_exact_gradient_flow():
     assert np.max(np.abs(V - V_det)) < 1e-6 * np.max(np.abs(V_det))
 
 
+def test_gradient_velocities_take_each_components_drag():
+    """An anisotropic drag (g_par = drag_ratio gT along the tangent, rot_drag_ratio gR about it):
+    V = -(g_c dm)^-1 A(y)^T grad U with g_c = (0.5 gT, gT, gT, 3 gR, gR, gR) written out here."""
+    params, grid = Params(alpha=0.0, drag_ratio=0.5, rot_drag_ratio=3.0, gT=2.0, gR=3e-4), Grid(12, spacing="clustered")
+    coef = params.coefficients(grid.n + 1)
+    y = _thermal_state(params, grid, 0.5)
+    drags = np.array([0.5 * 2.0, 2.0, 2.0, 3.0 * 3e-4, 3e-4, 3e-4])
+    expected = -(_kinematic_matrix(y, grid).T @ (_stiffness(coef, grid) * y)).reshape(grid.n, 6) / (drags * grid.dm[:, None])
+    V = np.empty((grid.n, 6))
+    gradient_velocities(y, coef, grid.dm, grid.dn, V)
+    assert np.max(np.abs(V - expected)) < 1e-12 * np.max(np.abs(expected))
+    std = velocity_noise_std(coef, grid.dm, 0.3, 1e-4)
+    assert np.allclose(std**2 * drags * grid.dm[:, None] * 1e-4, 2 * 0.3)
+
+
 def test_noise_fields_are_divergence_free():
     """sum_i d(A(y) e_k)_i / dy_i = 0 for every noise direction e_k: Stratonovich needs no drift
     correction for the Boltzmann density (docs/theory.md); A(y) e_k is affine in y."""
@@ -106,10 +121,12 @@ def test_noise_variance_is_fluctuation_dissipation_on_the_midpoints():
 
 
 @pytest.mark.parametrize("dt", [1e-5, 1e-3])
-def test_linear_stationary_covariance_of_each_scheme(dt):
+@pytest.mark.parametrize("ratios", [(1.0, 1.0), (0.5, 3.0)])
+def test_linear_stationary_covariance_of_each_scheme(dt, ratios):
     """Discrete Lyapunov equation of the linearised step about the straight rod: the shifted
-    Euler and midpoint schemes give kB T H^-1 exactly, drift-implicit Euler damps the stiff modes."""
-    params, grid, T = Params(), Grid(12), 1.0
+    Euler and midpoint schemes give kB T H^-1 exactly, drift-implicit Euler damps the stiff modes;
+    with an anisotropic drag too (its noise's covariance and its mobility must be the same g)."""
+    params, grid, T = Params(drag_ratio=ratios[0], rot_drag_ratio=ratios[1]), Grid(12), 1.0
     coef = params.coefficients(grid.n + 1)
     m = grid.n_unknowns
     A = _kinematic_matrix(np.zeros(m), grid)
@@ -135,11 +152,13 @@ def test_linear_stationary_covariance_of_each_scheme(dt):
 
 
 @pytest.mark.parametrize(("dt", "t_end"), [(1e-5, 0.03), (1e-4, 0.2), (1e-3, 1.0)])
-def test_equipartition_per_field_over_a_decade_of_steps(dt, t_end):
+@pytest.mark.parametrize("ratios", [(1.0, 1.0), (0.5, 3.0)])
+def test_equipartition_per_field_over_a_decade_of_steps(dt, t_end, ratios):
     """Mean elastic energy of bending, twist, stretch and shear = (dof) kB T / 2 within 3%
-    (block-mean error well below that), at steps 1e3-1e8 times the stiff relaxation times."""
+    (block-mean error well below that), at steps 1e3-1e8 times the stiff relaxation times, with
+    isotropic and anisotropic drags (drag_ratio, rot_drag_ratio)."""
     grid = Grid(40)
-    run = brownian(Params(), t_end, dt, temperature=0.2, seed=11, grid=grid)
+    run = brownian(Params(drag_ratio=ratios[0], rot_drag_ratio=ratios[1]), t_end, dt, temperature=0.2, seed=11, grid=grid)
     ratios = equipartition(run.mean_energy(), grid, run.temperature)
     for field in FIELDS:
         mean, err = ratios[field]
@@ -178,6 +197,16 @@ def test_bad_thermal_arguments_are_refused_by_name(arg, value):
     with pytest.raises(ParameterError, match=arg):
         brownian(Params(), 0.001, kwargs["dt"], kwargs["temperature"], seed=kwargs["seed"], grid=Grid(10),
                  scheme=kwargs["scheme"])  # fmt: skip
+
+
+def test_the_redraw_with_an_anisotropic_drag_is_refused_and_other_models_by_name():
+    """midpoint-redraw's pose correction is the isotropic drag's: refused with drag ratios != 1;
+    the thermal model refuses what it does not cover (a tangential force p), naming it."""
+    with pytest.raises(ParameterError, match="isotropic drag"):
+        brownian(Params(drag_ratio=0.5), 0.001, 1e-4, 0.1, grid=Grid(10), scheme="midpoint-redraw")
+    with pytest.raises(ParameterError, match="p=2.0"):
+        Params(p=2.0, temperature=0.1)
+    assert Params(drag_ratio=0.5, rot_drag_ratio=2.0, temperature=0.1).temperature == 0.1
 
 
 @pytest.mark.slow
@@ -283,22 +312,32 @@ def test_thermal_cli_run_honours_a_signal_and_resumes(tmp_path):
 
 
 @pytest.mark.slow
-def test_stiff_rod_diffuses_as_a_rigid_body():
-    """A nearly straight rod (l_p = 100 L) diffuses as a rigid rod with isotropic drag: centre of
-    mass D = kB T / (gT L) per direction, its axis D_r = 12 kB T / (gT L^3), within 5% (at 3 standard
-    errors inside it), from the first cell's pose that the stepper carries along."""
+@pytest.mark.parametrize("ratio", [1.0, 0.5])
+def test_stiff_rod_diffuses_as_a_rigid_body(ratio):
+    """A nearly straight rod (l_p = 100 L) diffuses as a rigid rod: its centre of mass with
+    D_par = kB T / (g_par L) along its axis (g_par = ratio gT; 0.5: resistive-force theory) and
+    D_perp = kB T / (gT L) across it, D = (D_par + 2 D_perp) / 3 in all, its axis with
+    D_r = 12 kB T / (gT L^3), each within 5%, from the first cell's pose that the stepper carries
+    along. D and D_r at 3 standard errors inside the 5%; the split along one axis and across two has
+    1.8% and 0.8% errors (80 T), so D_par at 2. The translations at lag 0.005 T, the rotation at
+    0.02 T (at shorter lags the fast bending jitter of the end-to-end direction adds to its
+    decorrelation: +4% at 0.005 T; at longer ones the axis turns within the lag, mixing the split:
+    D_par -2.5% at 0.02 T; measured at both ratios)."""
     from shapeflow.analysis.thermal import rigid_diffusion
     from shapeflow.numerics.stepping import SolverSettings, output_times
     from shapeflow.solve.brownian import thermal_dataset
 
     temperature, grid = 0.01, Grid(10)
-    params = Params(temperature=temperature)
-    ds = thermal_dataset(params, grid, output_times(80.0, 8000), np.zeros(grid.n_unknowns), 2, SolverSettings(), dt_max=1e-3)
-    found = rigid_diffusion(ds, lag=0.02)
-    for name, expected in (("translation", temperature / (params.gT * params.L)), ("rotation", 12 * temperature / (params.gT * params.L**3))):
+    params = Params(temperature=temperature, drag_ratio=ratio, rot_drag_ratio=1.0 / ratio)
+    ds = thermal_dataset(params, grid, output_times(80.0, 16000), np.zeros(grid.n_unknowns), 2, SolverSettings(), dt_max=1e-3)
+    D = temperature / (params.gT * params.L)
+    translation, rotation = rigid_diffusion(ds, lag=0.005), rigid_diffusion(ds, lag=0.02)
+    expected = {"translation": (translation, D * (1.0 / ratio + 2.0) / 3.0, 3), "translation_parallel": (translation, D / ratio, 2),
+                "translation_perpendicular": (translation, D, 3), "rotation": (rotation, 12 * D / params.L**2, 3)}  # fmt: skip
+    for name, (found, value_expected, errors) in expected.items():
         value, error = found[name]
-        assert value == pytest.approx(expected, rel=0.05), (name, value, error)
-        assert 3 * error < 0.05 * expected, (name, error)
+        assert value == pytest.approx(value_expected, rel=0.05), (name, value, error)
+        assert errors * error < 0.05 * value_expected, (name, error)
 
 
 def test_cli_thermal_scheme_picks_the_stepper_and_refuses_bad_values(tmp_path):

@@ -74,7 +74,7 @@ def test_cli_thermal_sweep_stores_each_seed_and_the_ensemble_mean_and_error(tmp_
         (["--seeds", "0"], "--seeds"),
         (["--temperature", "-0.1"], "temperature"),
         (["--param", "colour=1"], "--param"),
-        (["--param", "drag_ratio=0.5", "--temperature", "0.1"], "temperature > 0 needs the paper's rod"),
+        (["--param", "p=2", "--temperature", "0.1"], "temperature > 0 needs the paper's rod"),
     ],
 )
 def test_cli_refuses_bad_thermal_axes(tmp_path, extra, message):

@@ -87,10 +87,13 @@ def midpoint_chain(ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray]:
 def rigid_diffusion(ds: xr.Dataset, lag: float, blocks: int = 10) -> dict[str, tuple[float, float]]:
     """Diffusion of a thermal run's rigid motion over ``lag`` [T] (a multiple of the frame
     spacing), each with the standard error of ``blocks`` block means: ``translation`` D [L^2/T]
-    of the centre of mass (midpoints weighted by the cell widths; <|dr|^2> = 6 D lag) and
-    ``rotation`` D_r [1/T] of the end-to-end direction n of the midpoint chain
-    (<n(0) . n(lag)> = exp(-2 D_r lag)). Expected for a stiff, nearly straight rod with isotropic
-    drag: D = kB T / (gT L), D_r = 12 kB T / (gT L^3) (docs/theory.md, "Thermal fluctuations")."""
+    of the centre of mass (midpoints weighted by the cell widths; <|dr|^2> = 6 D lag), split into
+    ``translation_parallel`` and ``translation_perpendicular`` along and across the end-to-end
+    direction n at the start of each lag (<(dr . n)^2> = 2 D_par lag, the rest 4 D_perp lag; lags
+    far below 1 / D_r), and ``rotation`` D_r [1/T] of n (<n(0) . n(lag)> = exp(-2 D_r lag)).
+    Expected for a stiff, nearly straight rod: D_par = kB T / (g_par L), D_perp = kB T / (gT L)
+    (g_par = drag_ratio gT), D = (D_par + 2 D_perp) / 3, D_r = 12 kB T / (gT L^3) (docs/theory.md,
+    "Thermal fluctuations")."""
     t = ds["t"].values
     s = int(round(lag / (t[1] - t[0])))
     if s < 1 or s >= t.size // (2 * blocks):
@@ -100,10 +103,14 @@ def rigid_diffusion(ds: xr.Dataset, lag: float, blocks: int = 10) -> dict[str, t
     com = np.einsum("tka,k->ta", r, dm) / dm.sum()
     n = r[:, -1] - r[:, 0]
     n /= np.linalg.norm(n, axis=1)[:, None]
-    msd = np.sum((com[s:] - com[:-s]) ** 2, axis=1) / (6.0 * lag)
+    dr = com[s:] - com[:-s]
+    along = np.sum(dr * n[:-s], axis=1) ** 2
+    across = np.sum(dr**2, axis=1) - along
     corr = np.sum(n[s:] * n[:-s], axis=1)
     out = {}
-    for name, samples, estimate in (("translation", msd, np.mean), ("rotation", corr, lambda c: -np.log(np.mean(c)) / (2.0 * lag))):
+    translations = (("translation", (along + across) / (6.0 * lag)), ("translation_parallel", along / (2.0 * lag)),
+                    ("translation_perpendicular", across / (4.0 * lag)))  # fmt: skip
+    for name, samples, estimate in (*((k, v, np.mean) for k, v in translations), ("rotation", corr, lambda c: -np.log(np.mean(c)) / (2.0 * lag))):
         parts = [estimate(b) for b in np.array_split(samples, blocks)]
         out[name] = (float(estimate(samples)), float(np.std(parts, ddof=1) / np.sqrt(blocks)))
     return out

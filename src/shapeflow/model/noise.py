@@ -6,9 +6,8 @@ Thermal force and torque densities xi_T, xi_R (frame components) with
 balances, gT v = D F + f + xi_T and gR Omega = D M + h x F + m + xi_R. On the conservative
 grid the velocities live on the cell midpoints k (width dm_k), so over a step dt each midpoint
 velocity component c receives a Gaussian kick of variance 2 kB T / (g_c dm_k dt), g_c the
-drag of that component (g_par, g_perp, g_perp for v; the same for Omega with gR). The drag is
-isotropic in the model today (g_par = g_perp = gT, and gR), but the amplitudes take the three
-components, so an anisotropic drag only changes the columns of :func:`midpoint_drags`.
+drag of that component (g_par, g_perp, g_perp for v: drag_ratio gT, gT, gT; the same for Omega
+with gR and rot_drag_ratio).
 
 Temperature is kB T in units of kR_perp / L: the persistence length is kR_perp / kB T.
 """
@@ -22,7 +21,7 @@ from shapeflow.model.params import ROW
 from shapeflow.model.physics import active_density, cross, elastic_force, elastic_moment
 
 KT1, KT2, KR1, KR2 = ROW["kT_par"], ROW["kT_perp"], ROW["kR_par"], ROW["kR_perp"]
-GT, GR = ROW["gT"], ROW["gR"]
+GT, GR, GT1, GR1 = ROW["gT"], ROW["gR"], ROW["gT_par"], ROW["gR_par"]
 ALPHA, BETA, DELTA, EPS = ROW["alpha"], ROW["beta"], ROW["delta"], ROW["eps"]
 
 #: The four elastic fields, in the order of :func:`elastic_energies`, with their components
@@ -35,9 +34,8 @@ def midpoint_drags(coef: np.ndarray) -> np.ndarray:
     """Drag per component on the N cell midpoints, (N, 6): (g_par, g_perp, g_perp) of the
     translational and then of the rotational drag: the arithmetic mean of the two nodes, as in
     the deterministic kernels (1 / g = 2 / (g_k + g_{k+1}))."""
-    gT = 0.5 * (coef[GT, 1:] + coef[GT, :-1])
-    gR = 0.5 * (coef[GR, 1:] + coef[GR, :-1])
-    return np.stack([gT, gT, gT, gR, gR, gR], axis=1)
+    rows = (GT1, GT, GT, GR1, GR, GR)
+    return np.stack([0.5 * (coef[r, 1:] + coef[r, :-1]) for r in rows], axis=1)
 
 
 def velocity_noise_std(coef: np.ndarray, dm: np.ndarray, temperature: float, dt: float) -> np.ndarray:
@@ -108,9 +106,11 @@ def gradient_velocities(y, coef, dm, dn, V):
             V[k, 4] += sgn * M[1] * inv + q * (c[1] + d[1]) + 0.5 * m1
             V[k, 5] += sgn * M[2] * inv + q * (c[2] + d[2]) + 0.5 * m2
     for k in range(n):
+        V[k, 0] *= 2.0 / (coef[GT1, k] + coef[GT1, k + 1])
+        V[k, 3] *= 2.0 / (coef[GR1, k] + coef[GR1, k + 1])
         igT = 2.0 / (coef[GT, k] + coef[GT, k + 1])
         igR = 2.0 / (coef[GR, k] + coef[GR, k + 1])
-        for c3 in range(3):
+        for c3 in range(1, 3):
             V[k, c3] *= igT
             V[k, 3 + c3] *= igR
 

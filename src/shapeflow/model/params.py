@@ -152,10 +152,11 @@ class Params:
                 f"flow/gravity need left='free' with right='free', or left='clamped' (the base frame is then "
                 f"the clamp's); got left={self.left!r}, right={self.right!r}"
             )
-        if self.temperature > 0.0 and not self.is_paper_rod:
+        beyond = {k: v for k, v in self.extensions().items() if k not in RATIOS}  # the thermal model takes anisotropic drags
+        if self.temperature > 0.0 and beyond:
             raise ParameterError(
-                "temperature > 0 needs the paper's rod (free ends, no loads, p = 0, drag ratios 1, no flow or gravity); "
-                f"got {', '.join(f'{k}={v!r}' for k, v in self.extensions().items())}"
+                "temperature > 0 needs the paper's rod, its drags anisotropic or not (free ends, no loads, p = 0, local "
+                f"drag, no flow or gravity); got {', '.join(f'{k}={v!r}' for k, v in beyond.items())}"
             )
 
     def _check_hydro(self) -> None:

@@ -107,8 +107,10 @@ def mean_energy(energies: np.ndarray, burn_in: float = 0.2, blocks: int = 20) ->
     return {f: (float(e[:, i].mean()), float(e[:, i].std(ddof=1) / np.sqrt(blocks))) for i, f in enumerate(FIELDS)}
 
 
-def check_thermal(temperature: float, seed: int, dt: float, scheme: str) -> None:
-    """Refuse a negative or non-finite temperature, a negative seed, a bad step or scheme."""
+def check_thermal(temperature: float, seed: int, dt: float, scheme: str, params: Params) -> None:
+    """Refuse a negative or non-finite temperature, a negative seed, a bad step or scheme, and a
+    redrawing scheme with an anisotropic drag (its pose correction after the redraw,
+    :func:`shapeflow.numerics.stochastic.replace_pose`, is the isotropic drag's)."""
     if not (np.isfinite(temperature) and temperature >= 0.0):
         raise ParameterError(f"temperature={temperature} must be finite and >= 0 (kB T in units of kR_perp / L)")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -117,6 +119,11 @@ def check_thermal(temperature: float, seed: int, dt: float, scheme: str) -> None
         raise ParameterError(f"dt={dt} must be finite and > 0")
     if scheme not in SCHEMES:
         raise ParameterError(f"scheme={scheme!r}; allowed: {', '.join(SCHEMES)}")
+    if scheme in REDRAWN and (params.drag_ratio != 1.0 or params.rot_drag_ratio != 1.0):
+        raise ParameterError(
+            f"scheme={scheme!r} needs an isotropic drag (drag_ratio = rot_drag_ratio = 1; got {params.drag_ratio:g}, "
+            f"{params.rot_drag_ratio:g}): its pose correction after the redraw is the isotropic drag's; use shifted-euler"
+        )
 
 
 def brownian(
@@ -146,7 +153,7 @@ def brownian(
     6 (N-1) shift normals), and a halved step's bridge comes from a generator seeded with
     (seed, k), so the run does not depend on how it is cut.
     """
-    check_thermal(temperature, seed, dt, scheme)
+    check_thermal(temperature, seed, dt, scheme, params)
     if temperature == 0.0:
         raise ParameterError("temperature=0 is the deterministic model: use shapeflow.simulate")
     grid = Grid() if grid is None else grid
@@ -246,7 +253,7 @@ def refinement_levels(
     thermal impulse; the shift normals likewise). Returns per level the states (steps of dt_max,
     6 (N-1)) after each step of dt_max. A failed Newton step raises :class:`BrownianFailure` (no
     halving: it would break the coupling)."""
-    check_thermal(temperature, seed, dt_max, scheme)
+    check_thermal(temperature, seed, dt_max, scheme, params)
     if temperature == 0.0:
         raise ParameterError("temperature=0 is the deterministic model: refinement levels need temperature > 0")
     if isinstance(levels, bool) or not isinstance(levels, int) or levels < 1:

@@ -13,6 +13,7 @@ import numpy as np
 from shapeflow.model.params import ParameterError
 from shapeflow.numerics.stepping import INTERRUPTED, Trajectory
 
+
 class Tracker:
     """Watches a run; every method does nothing unless overridden.
 
