@@ -387,7 +387,8 @@ def test_cli_sweep_thermal_scheme_runs_that_stepper_for_the_thermal_points(cli, 
     run = thermal_dataset(params, grid, output_times(0.02, 20), initial_state(grid, "paper", 0, params=params), 0, SolverSettings(), scheme="midpoint-redraw")
     assert stored["midpoint-redraw"] == thermal_summary(run)["equipartition"]["bending"][0] != stored[None]
     for extra, message in ((["--temperature", "0"], "--thermal-scheme needs a point at --temperature > 0"),
-                           (["--alpha", "0:50:2"], "is for passive rods, and this one is active (--alpha 50)")):  # fmt: skip
+                           (["--alpha", "0:50:2"], "is for passive rods, and this one is active (--alpha 50)"),
+                           (["--param", "drag_ratio=0.5"], "needs an isotropic drag (--param drag_ratio=0.5)")):  # fmt: skip
         refused = runner.invoke(cli, [*args, *extra, "--thermal-scheme", "midpoint-redraw", "--store", str(tmp_path / "no.zarr")])
         assert refused.exit_code == 2 and message in refused.output, refused.output
         assert not (tmp_path / "no.zarr").exists()

@@ -363,7 +363,8 @@ def test_cli_thermal_scheme_picks_the_stepper_and_refuses_bad_values(tmp_path):
     api = thermal_dataset(Params(temperature=0.5), grid, output_times(0.02, 20), y0, 3, SolverSettings(), scheme="midpoint-redraw")
     np.testing.assert_array_equal(redrawn["state"].values, api["state"].values)
     assert not np.array_equal(redrawn["state"].values, default["state"].values)
-    for bad, word in ((["--thermal-scheme", "heun"], "heun"), (["--thermal-scheme", "midpoint-redraw", "--temperature", "0"], "--temperature")):
+    for bad, word in ((["--thermal-scheme", "heun"], "heun"), (["--thermal-scheme", "midpoint-redraw", "--temperature", "0"], "--temperature"),
+                      (["--thermal-scheme", "midpoint-redraw", "--drag-ratio", "0.5"], "isotropic drag (--drag-ratio 0.5)")):  # fmt: skip
         out = tmp_path / "bad.nc"
         refused = subprocess.run([sys.executable, "-m", "shapeflow", *args, *bad, "--out", str(out)], capture_output=True, text=True)
         assert refused.returncode == 2 and "--thermal-scheme" in refused.stderr and word in refused.stderr, refused.stderr

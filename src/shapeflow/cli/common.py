@@ -126,19 +126,33 @@ THERMAL_SCHEME_HELP = (
 )
 
 
-def refuse_redraw_if_active(scheme: str | None, active: dict[str, float]) -> None:
+def _shown(options: dict[str, float]) -> str:
+    """``--alpha 50, --param p=2``: options and their values (a flag ending in = takes it attached)."""
+    return ", ".join(f"{flag}{value:g}" if flag.endswith("=") else f"{flag} {value:g}" for flag, value in options.items())
+
+
+def refuse_redraw_if_active(scheme: str | None, active: dict[str, float], anisotropic: dict[str, float]) -> None:
     """Refuse (ParameterError) a thermal scheme that redraws the fast modes
-    (:data:`shapeflow.numerics.stochastic.REDRAWN`) for an active rod; ``active``: its nonzero
-    activities, {the option that set it: value}."""
+    (:data:`shapeflow.numerics.stochastic.REDRAWN`) for an active rod or an anisotropic drag;
+    ``active``, ``anisotropic``: its nonzero activities and its drag ratios other than 1, {the
+    option that set it: value}."""
     from shapeflow.model.params import ParameterError
     from shapeflow.numerics.stochastic import REDRAWN
 
-    if scheme in REDRAWN and active:
-        shown = ", ".join(f"{flag} {value:g}" for flag, value in active.items())
+    if scheme not in REDRAWN:
+        return
+    if active:
+        shown = _shown(active)
         raise ParameterError(
             f"--thermal-scheme {scheme} is for passive rods, and this one is active ({shown}): it redraws the fast "
             "modes from the passive Boltzmann distribution, erasing what an active shape has in them (docs: Thermal "
             "fluctuations); leave --thermal-scheme out (shifted-euler) for an active rod"
+        )
+    if anisotropic:
+        shown = _shown(anisotropic)
+        raise ParameterError(
+            f"--thermal-scheme {scheme} needs an isotropic drag ({shown}): its pose correction after the redraw is "
+            "the isotropic drag's; leave --thermal-scheme out (shifted-euler)"
         )
 
 

@@ -432,7 +432,8 @@ def run(
         params = params.replace(temperature=temperature) if temperature > 0.0 else params
         _refuse_unused_solver_options(ctx, params)
         active = {name: getattr(params, name) for name in (*ACTIVITIES, "p") if getattr(params, name) != 0.0}
-        refuse_redraw_if_active(thermal_scheme, {_flag(name): value for name, value in active.items()})
+        ratios = {_flag(name): getattr(params, name) for name in ("drag_ratio", "rot_drag_ratio") if getattr(params, name) != 1.0}
+        refuse_redraw_if_active(thermal_scheme, {_flag(name): value for name, value in active.items()}, ratios)
         grid = Grid(n=n, spacing=spacing, discretisation=discretisation)
         chosen = default_method(params.has_fields) if method is None else method
         settings = SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps, method=chosen, dense_output=dense_output)

@@ -234,7 +234,8 @@ def _refuse_unsupported(points: list[dict[str, float]], settings, method_given: 
         raise ParameterError("--thermal-scheme needs a point at --temperature > 0 (the deterministic model has no thermal stepper)")
     for values in thermal:
         active = {f"--{k}" if k in ACTIVITIES else f"--param {k}=": v for k, v in values.items() if k in (*ACTIVITIES, "p") and v != 0.0}
-        refuse_redraw_if_active(settings.thermal_scheme, active)
+        ratios = {f"--param {k}=": v for k, v in values.items() if k in ("drag_ratio", "rot_drag_ratio") and v != 1.0}
+        refuse_redraw_if_active(settings.thermal_scheme, active, ratios)
     if settings.grid().spectral:
         for point in points:
             try:
