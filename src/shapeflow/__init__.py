@@ -10,12 +10,11 @@ Quick use::
 from __future__ import annotations
 
 import importlib
-from pathlib import Path
 
-from shapeflow._kernel_cache import ensure_fresh
+from shapeflow import _kernel_cache
 from shapeflow._version import __version__
 
-ensure_fresh(Path(__file__).parent)  # before any kernel loads from numba's cache
+_kernel_cache.ensure_fresh()  # before any kernel loads from numba's cache
 
 #: The public API, imported on first use (``shapeflow --help`` need not load numpy, numba, xarray).
 _PUBLIC = {

@@ -32,10 +32,12 @@ def kernel_stamp(root: Path) -> str:
     return digest.hexdigest()
 
 
-def ensure_fresh(root: Path) -> bool:
-    """Clear numba's cache files under ``root`` if its kernel files changed since the stamp (or
-    there is none), then record the stamp. True if they were cleared. A read-only install
-    (numba then caches elsewhere, and an upgrade replaces every file) is left as it is."""
+def ensure_fresh(root: Path | None = None) -> bool:
+    """Clear numba's cache files under ``root`` (default: this package) if its kernel files
+    changed since the stamp (or there is none), then record the stamp. True if they were cleared.
+    A read-only install (numba then caches elsewhere, and an upgrade replaces every file) is left
+    as it is."""
+    root = Path(__file__).parent if root is None else root
     stamp = kernel_stamp(root)
     marker = root / "__pycache__" / STAMP
     try:
