@@ -377,6 +377,14 @@ def test_spectrum_refuses_non_finite_eigenvalues():
     refused(shapeflow("stability", "spectrum", "--alpha", "1e308"), "not finite")
 
 
+def test_an_expression_not_finite_on_the_grid_is_refused_naming_its_parameter(tmp_path):
+    """``run --alpha "50*u**-1"`` parses, but is infinite at u = 0: refused naming alpha, the
+    point and the operation, before anything is written."""
+    done = shapeflow("run", "--alpha", "50*u**-1", "--n", "12", "--t-end", "0.01", "--out", tmp_path / "r.nc")
+    refused(done, "profile for alpha: expression is not finite at u=0", "50*u**-1")
+    assert not (tmp_path / "r.nc").exists()
+
+
 @pytest.mark.parametrize("flag", [["--ds", "0"], ["--ds-max", "-1"], ["--max-points", "0"], ["--ds", "nan"]])
 def test_continue_refuses_bad_steps(tmp_path, flag):
     done = shapeflow("continue", "--alpha", "50:60", *flag, "--out", tmp_path / "b.nc")

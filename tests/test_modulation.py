@@ -93,7 +93,7 @@ def test_an_expression_ending_early_is_pointed_at_its_end():
 def test_expressions_that_are_not_finite_are_refused(text, offending):
     with pytest.raises(ParameterError) as info:
         simulate(Params(), 0.01, n_out=1, grid=Grid(20), profiles={"alpha": text})
-    assert text in str(info.value) and "not finite" in str(info.value)
+    assert text in str(info.value) and "not finite" in str(info.value) and "profile for alpha" in str(info.value)
     with pytest.raises(ParameterError, match="not finite"):
         profile_spectrum({"alpha": text})
 

@@ -258,7 +258,10 @@ class Profiles:
 
     def _values(self, name: str, spec: object, grid: Grid, t: float) -> np.ndarray:
         if isinstance(spec, Expression):
-            value = spec(grid.u, t, grid.L)
+            try:
+                value = spec(grid.u, t, grid.L)
+            except ExpressionError as exc:
+                raise ExpressionError(f"profile for {name}: {exc}") from None
         elif callable(spec):
             value = np.asarray(spec(grid.u, t), float)
         else:
