@@ -171,10 +171,11 @@ def test_reconstruction_of_a_thermal_run_follows_its_carried_pose(tmp_path):
     assert ds.attrs["reconstruction_V0"] == "the thermal run's carried pose (first cell)"
 
 
-def test_sweep_does_not_offer_the_aspect_ratio_of_a_drag_it_cannot_choose(tmp_path):
-    """``sweep --param aspect=...`` was listed as allowed, but the sweep has no --hydro sbt: 0.01 (the
-    default) ran points on which it had no effect, any other value failed with "they need hydro='sbt'",
-    which no sweep option sets. Now refused by name, before any point, with the allowed names."""
+def test_sweep_does_not_offer_the_aspect_ratio_of_a_drag_it_does_not_run(tmp_path):
+    """``sweep --param aspect=...`` without --hydro sbt: 0.01 (the default) ran points on which it
+    had no effect, any other value failed with "they need hydro='sbt'". Refused by name, before any
+    point, with the allowed names (with --hydro sbt it is an axis:
+    test_sweep.py::test_cli_sweep_starts_its_points_from_a_preset_and_the_chosen_ends_and_drag_law)."""
     store = tmp_path / "s.zarr"
     done = shapeflow("sweep", "--store", store, "--param", "aspect=0.01", "--n", 10, "--t-end", 0.01, "--n-out", 20, "--workers", 0, "--quiet")
     assert done.returncode == 2 and "--param 'aspect=0.01'" in done.stderr and "local drag" in done.stderr and "drag_ratio" in done.stderr

@@ -394,6 +394,42 @@ def test_cli_sweep_thermal_scheme_runs_that_stepper_for_the_thermal_points(cli, 
         assert not (tmp_path / "no.zarr").exists()
 
 
+def test_cli_sweep_starts_its_points_from_a_preset_and_the_chosen_ends_and_drag_law(cli, tmp_path):
+    """--preset and the non-numeric fields (--hydro, --left, ...) set every point before the axes:
+    each stored record is the point function's on those parameters (the hairpin preset; the
+    slender-body drag with the aspect ratio as an axis, whose speed moves with it); --param aspect
+    without --hydro sbt, and --dense-output with it, are refused before anything is written."""
+    from shapeflow import Params
+
+    runner = CliRunner()
+    fast = ["--n", "20", "--t-end", "0.1", "--n-out", "200", "--workers", "0", "--quiet"]
+    settings = sw.SweepSettings(t_end=0.1, n=20, n_out=200)
+    cases = {
+        "hairpin": (["--preset", "hairpin"], [Params.preset("hairpin")]),
+        "sbt": (["--hydro", "sbt", "--alpha", "50", "--param", "aspect=0.01:0.05:2"],
+                [Params(hydro="sbt", alpha=50.0, aspect=a) for a in (0.01, 0.05)]),
+    }  # fmt: skip
+    for name, (args, expected) in cases.items():
+        store = tmp_path / f"{name}.zarr"
+        done = runner.invoke(cli, ["sweep", *args, *fast, "--store", str(store)])
+        assert done.exit_code == 0, done.output
+        records = sw.SweepStore.open(store).records()
+        for params in expected:
+            assert stored_record(records, params) == deterministic(sw.run_point(params.as_dict(), settings)), name
+    speeds = [stored_record(records, p)["speed"] for p in cases["sbt"][1]]
+    assert abs(speeds[1] - speeds[0]) > 1e-2 * speeds[0]  # the drag law reached the runs
+    for args, message in ((["--param", "aspect=0.02"], "give --hydro sbt"), (["--hydro", "sbt", "--dense-output"], "not used by --hydro sbt")):
+        refused = runner.invoke(cli, ["sweep", "--alpha", "50", *args, *fast, "--store", str(tmp_path / "no.zarr")])
+        assert refused.exit_code == 2 and message in refused.output, refused.output
+        assert not (tmp_path / "no.zarr").exists()
+
+
+def stored_record(records: dict[str, dict], params) -> dict:
+    """The stored record of ``params`` (a Params), without its machine-dependent part."""
+    (found,) = [r for r in records.values() if r["params"] == params.as_dict()]
+    return deterministic(found)
+
+
 def test_cli_sweep_takes_other_parameters_as_axes_and_reads_records_without_seeds(cli, tmp_path):
     """--param axes; --seeds without a thermal point is refused by name (it would be ignored: a
     deterministic point runs once); a record without a seed entry reads as seed 0."""

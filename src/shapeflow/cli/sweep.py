@@ -33,7 +33,18 @@ from shapeflow.cli.defaults import METHOD
 
 EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
 
-Spec = Annotated[str, typer.Option(help="A value, or a:b:k for k evenly spaced values from a to b inclusive.")]
+Spec = Annotated[
+    str | None, typer.Option(help="A value, or a:b:k for k evenly spaced values from a to b inclusive [default: 0, or the preset's].")
+]
+#: Help of the options that set a non-numeric field of every point (``run``'s, fixed over the sweep).
+CHOICE_HELP = {
+    "preset": "Every point's parameters before the axes: one of the presets of run (e.g. hairpin, cilium) [default: the paper's defaults].",
+    "hydro": "Drag law of every point: local or sbt (slender-body theory; --param aspect=... as an axis) [default: local, or the preset's].",
+    "radius_profile": "Radius profile of --hydro sbt: uniform or spheroid [default: uniform].",
+    "left": "End condition at u = 0 of every point: free, clamped or hinged [default: free, or the preset's].",
+    "right": "End condition at u = L of every point [default: free, or the preset's].",
+    "tip_load": "Direction of the tip force and torque: follower or dead [default: follower, or the preset's].",
+}
 
 
 class Interrupted(BaseException):
@@ -103,14 +114,20 @@ def _counts_table(counts: dict[str, int]) -> str:
 @refuse_bad_input
 def sweep(
     store: Annotated[Path, typer.Option(help="The sweep's store (a directory, e.g. sweep.zarr).")],
-    alpha: Spec = "0",
-    beta: Spec = "0",
-    delta: Spec = "0",
-    eps: Spec = "0",
+    alpha: Spec = None,
+    beta: Spec = None,
+    delta: Spec = None,
+    eps: Spec = None,
     temperature: Annotated[
-        str, typer.Option(help="kB T [kR_perp/L] (>= 0): a value, or a:b:k. Points at temperature > 0 run the thermal model "
-                          "(experimental; docs: Thermal fluctuations), once per seed.")
-    ] = "0",
+        str | None, typer.Option(help="kB T [kR_perp/L] (>= 0): a value, or a:b:k [default: 0]. Points at temperature > 0 run "
+                                 "the thermal model (experimental; docs: Thermal fluctuations), once per seed.")
+    ] = None,
+    preset: Annotated[str | None, typer.Option(help=CHOICE_HELP["preset"])] = None,
+    hydro: Annotated[str | None, typer.Option(help=CHOICE_HELP["hydro"])] = None,
+    radius_profile: Annotated[str | None, typer.Option(help=CHOICE_HELP["radius_profile"])] = None,
+    left: Annotated[str | None, typer.Option(help=CHOICE_HELP["left"])] = None,
+    right: Annotated[str | None, typer.Option(help=CHOICE_HELP["right"])] = None,
+    tip_load: Annotated[str | None, typer.Option(help=CHOICE_HELP["tip_load"])] = None,
     seeds: Annotated[
         int, typer.Option(help="Noise seeds per thermal point: the seeds 0 .. K-1, each its own record; the store's view "
                           "adds each outcome's mean and standard error over them (<name>_mean, <name>_sem, n_seeds).")
@@ -149,7 +166,7 @@ def sweep(
     ratio per field, the persistence length (passive rod) or the distributions of speed, rotation
     rate and kappa_bar (active rod); its class is undetermined. Rerunning the same command
     computes only what the store lacks."""
-    from shapeflow.model.params import ParameterError
+    from shapeflow.model.params import PRESETS, ParameterError, Params
     from shapeflow.numerics.stepping import SolverSettings
     from shapeflow.sweep.driver import (
         DaskExecutor,
@@ -166,7 +183,9 @@ def sweep(
     )
     from shapeflow.viz.phase_plots import class_counts
 
-    specs = {"alpha": alpha, "beta": beta, "delta": delta, "eps": eps, "temperature": temperature, **_param_specs(param or [])}
+    given = {"alpha": alpha, "beta": beta, "delta": delta, "eps": eps, "temperature": temperature}
+    sbt = (hydro or (PRESETS[preset].get("hydro") if preset in PRESETS else None)) == "sbt"
+    specs = {name: spec for name, spec in given.items() if spec is not None} | _param_specs(param or [], sbt)
     counts = {name: spec_count(spec, name) for name, spec in specs.items()}
     check_size({**counts, "seeds": max(seeds, 1)})  # before any value is built
     axes = {name: parse_values(spec, name) for name, spec in specs.items()}
@@ -177,7 +196,10 @@ def sweep(
     )  # fmt: skip
     if scheduler and workers is not None:
         raise ParameterError("give --workers (local pool) or --scheduler (Dask cluster), not both")
-    points = with_seeds(grid_points(axes), seeds)
+    choices = {"hydro": hydro, "radius_profile": radius_profile, "left": left, "right": right, "tip_load": tip_load}
+    choices = {name: value for name, value in choices.items() if value is not None}
+    base = Params.preset(preset, **choices) if preset else Params(**choices)
+    points = with_seeds(grid_points(axes, base), seeds)
     if seeds > 1 and not any(float(p.get("temperature", 0.0)) > 0.0 for p in points):
         raise ParameterError(
             f"--seeds {seeds} has no effect: no point is thermal (every --temperature is 0), and a deterministic point "
@@ -230,6 +252,11 @@ def _refuse_unsupported(points: list[dict[str, float]], settings, method_given: 
             f"{', '.join(given)}: not used by the thermal points (--temperature > 0), which take fixed steps with the "
             "thermal stepper; leave them out, or sweep the deterministic points (--temperature 0) on their own"
         )
+    if given and any(p.get("hydro") == "sbt" for p in points):
+        raise ParameterError(
+            f"{', '.join(given)}: not used by --hydro sbt, which runs scipy's BDF with an analytic dense Jacobian "
+            "(--rtol, --atol and --max-steps apply to it); leave them out"
+        )
     if scheme_given and not thermal:
         raise ParameterError("--thermal-scheme needs a point at --temperature > 0 (the deterministic model has no thermal stepper)")
     for values in thermal:
@@ -244,22 +271,22 @@ def _refuse_unsupported(points: list[dict[str, float]], settings, method_given: 
                 raise ParameterError(f"--discretisation spectral, a point of the sweep: {refused}") from None
 
 
-def _param_specs(items: list[str]) -> dict[str, str]:
+def _param_specs(items: list[str], sbt: bool) -> dict[str, str]:
     """--param NAME=SPEC items -> {name: spec}: numeric Params fields other than the activities and
-    the temperature (they have their own options), each once. Not the slender-body drag's aspect
-    ratio: the command's points run the local drag, which has no radius."""
+    the temperature (they have their own options), each once. The slender-body drag's aspect ratio
+    only with --hydro sbt (``sbt``): the local drag has no radius."""
     from shapeflow.model.params import ACTIVITIES, HYDRO_FIELDS, ParameterError
     from shapeflow.sweep.driver import AXES
 
-    allowed = [name for name in AXES if name not in (*ACTIVITIES, "temperature", *HYDRO_FIELDS)]
+    allowed = [name for name in AXES if name not in (*ACTIVITIES, "temperature") and (sbt or name not in HYDRO_FIELDS)]
     specs: dict[str, str] = {}
     for item in items:
         name, sep, spec = item.partition("=")
         name = name.strip()
-        if name in HYDRO_FIELDS:
+        if name in HYDRO_FIELDS and not sbt:
             raise ParameterError(
-                f"--param {item!r}: {name} sets the slender-body drag, and the sweep's points run the local drag "
-                f"(it has no --hydro sbt; the local drag has no radius); allowed: {', '.join(allowed)}"
+                f"--param {item!r}: {name} sets the slender-body drag, and these points run the local drag (it has no "
+                f"radius); give --hydro sbt, or one of {', '.join(allowed)}"
             )
         if not sep or name not in allowed:
             raise ParameterError(f"--param {item!r}: expected NAME=SPEC with NAME one of {', '.join(allowed)}")
