@@ -116,6 +116,52 @@ def test_the_keys_of_stores_made_before_a_solver_field_existed_stay():
     assert dense.key() != settings.key() and sw.SweepSettings.from_dict(dense.as_dict()) == dense
 
 
+#: The manifest's settings that 0.1.0 (4638f54) wrote for ``sweep --alpha 0:100:2 --n 12 --t-end 0.05
+#: --n-out 50``: no solver method (RODAS4 was the one stepper), with the keys it gave.
+SETTINGS_0_1_0 = {
+    "t_end": 0.05, "n": 12, "n_out": 50,
+    "solver": {"rtol": 1e-06, "atol": 1e-09, "h0": 1e-07, "h_max": float("inf"), "h_min": 1e-14, "max_steps": 5000000,
+               "max_strain": 0.5, "chunk": 20},
+    "classifier": {"window": 0.2, "kappa_straight": 0.0001, "steady_tol": 0.001, "recurrence_tol": 0.02, "max_multiplicity": 4,
+                   "min_periods": 4, "min_samples": 8, "angle_tol": 0.02, "lyapunov_tol": 0.01, "paper_rate": 1.0},
+    "kymograph_t": 64, "kymograph_u": 21, "lyapunov_t": 0.0,
+}  # fmt: skip
+
+
+def test_the_stores_of_0_1_0_keep_their_keys_and_their_stepper(tmp_path):
+    """Compatibility: a store made before SolverSettings.method existed is RODAS4's, with the keys
+    0.1.0 gave it; its points are found (none recomputed with --method rodas4, the phase diagram
+    draws them), and the default RODAS5 is refused by name instead of recomputing every point
+    beside the old records."""
+    stored = sw.SweepSettings.from_dict(SETTINGS_0_1_0)
+    assert stored.solver.method == "rodas4" and stored.key() == "b609082fb640fd0f7037e37e"
+    assert sw.point_key({"alpha": 0.0}, stored) == "740633cc72034f916b5756e2"
+    assert sw.point_key({"alpha": 100.0}, stored) == "a9a774fa806cff2c4a7d0e22"
+    path = tmp_path / "old.zarr"
+    (path / "points").mkdir(parents=True)
+    (path / "sweep.json").write_text(json.dumps({"schema_version": 1, "settings": SETTINGS_0_1_0, "settings_key": stored.key()}))
+    for alpha in (0.0, 100.0):
+        key = sw.point_key({"alpha": alpha}, stored)
+        record = {"key": key, "settings_key": stored.key(), "params": {"alpha": alpha}, "status": "ok", "attempts": 1, "run": {}}
+        (path / "points" / f"{key}.json").write_text(json.dumps(record))
+    given = sw.SweepSettings(t_end=0.05, n=12, n_out=50, solver=SolverSettings(method="rodas4"))
+    store = sw.SweepStore(path, given)
+    assert len(store.records()) == 2 and sw.todo(store, [{"alpha": 0.0}, {"alpha": 100.0}]) == []
+    assert len(sw.SweepStore.open(path).records()) == 2
+    with pytest.raises(ParameterError, match="solver.method: stored 'rodas4' vs given 'rodas5'.*--method rodas4"):
+        sw.SweepStore(path, sw.SweepSettings(t_end=0.05, n=12, n_out=50))
+
+
+def test_a_store_of_other_settings_is_refused_by_name_for_a_later_field(tmp_path):
+    """A field kept off the keys at its default (spacing) is named when it differs, either way."""
+    sw.SweepStore(tmp_path / "c.zarr", sw.SweepSettings(t_end=0.05, n=12, n_out=50, spacing="clustered"))
+    with pytest.raises(ParameterError, match="spacing: stored 'clustered' vs given 'uniform'"):
+        sw.SweepStore(tmp_path / "c.zarr", sw.SweepSettings(t_end=0.05, n=12, n_out=50))
+    sw.SweepStore(tmp_path / "u.zarr", sw.SweepSettings(t_end=0.05, n=12, n_out=50))
+    with pytest.raises(ParameterError, match="spacing: stored 'uniform' vs given 'clustered'"):
+        sw.SweepStore(tmp_path / "u.zarr", sw.SweepSettings(t_end=0.05, n=12, n_out=50, spacing="clustered"))
+
+
 def test_run_point_is_pure():
     a, b = sw.run_point({"alpha": 50.0}, FAST), sw.run_point({"alpha": 50.0}, FAST)
     assert deterministic(a) == deterministic(b)

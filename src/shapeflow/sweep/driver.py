@@ -33,7 +33,7 @@ import time
 import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -182,6 +182,9 @@ class SweepSettings:
     spacing: str = "uniform"
     discretisation: str = "finite-volume"
     thermal_scheme: str = DEFAULT_SCHEME
+    #: Solver fields kept off the keys: those that the store's manifest lacks, made before they
+    #: existed (:meth:`from_dict`); not compared, not in :meth:`as_dict`.
+    key_omits: tuple[str, ...] = field(default=(), compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.t_end) and self.t_end > 0):
@@ -205,19 +208,27 @@ class SweepSettings:
         only away from its default (:data:`_LATER_DEFAULTS`), so the keys of the stores made
         before it stay."""
         d = {**asdict(self), "solver": self.solver.as_dict()}
+        del d["key_omits"]
+        d["solver"] = {k: v for k, v in d["solver"].items() if k not in self.key_omits}
         return {k: v for k, v in d.items() if _LATER_DEFAULTS.get(k, ...) != v}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> SweepSettings:
+        """The settings of :meth:`as_dict`. A solver without ``method`` is a store of 0.1.0, made
+        when RODAS4 was the one stepper: its method is rodas4, kept off the keys as it was."""
         nested = {"solver": SolverSettings, "classifier": ClassifierSettings}
-        kw = {f.name: d[f.name] for f in fields(cls) if f.name in d}
+        kw = {f.name: d[f.name] for f in fields(cls) if f.name in d and f.name != "key_omits"}
         kw.update({k: t(**d[k]) for k, t in nested.items() if k in d})
+        if "solver" in d and "method" not in d["solver"]:
+            kw.update(solver=replace(kw["solver"], method=_METHOD_BEFORE), key_omits=("method",))
         return cls(**kw)
 
     def key(self) -> str:
         return _digest(self.as_dict())
 
 
+#: The stepper of the stores made before ``SolverSettings.method`` existed (0.1.0; RODAS5 the default since).
+_METHOD_BEFORE = "rodas4"
 #: The fields of :class:`SweepSettings` added after stores existed, with their defaults.
 _LATER_DEFAULTS = {"spacing": "uniform", "discretisation": "finite-volume", "thermal_scheme": DEFAULT_SCHEME}
 
@@ -398,7 +409,9 @@ class SweepStore:
         self.path = Path(path)
         self.settings = settings
         manifest = self.path / MANIFEST
-        if not self.check(self.path, settings):
+        if self.check(self.path, settings):
+            self.settings = _read_manifest(self.path)  # equal, and with the store's keys (key_omits)
+        else:
             self.path.mkdir(parents=True, exist_ok=True)
             body = {"schema_version": SCHEMA_VERSION, "settings": settings.as_dict(), "settings_key": settings.key()}
             _write_atomic(manifest, json.dumps(body, indent=2))
@@ -413,9 +426,10 @@ class SweepStore:
         if (path / MANIFEST).exists():
             stored = _read_manifest(path)
             if stored != settings:
-                a, b = stored.as_dict(), settings.as_dict()
-                diff = ", ".join(f"{k}: stored {a[k]} vs given {b[k]}" for k in a if a[k] != b[k])
-                raise ParameterError(f"{path} holds a sweep with other settings ({diff}); use another --store")
+                a, b = _flat(asdict(stored)), _flat(asdict(settings))
+                diff = ", ".join(f"{k}: stored {a[k]!r} vs given {b[k]!r}" for k in a if k != "key_omits" and a[k] != b[k])
+                hint = f" (a store of 0.1.0: --method {_METHOD_BEFORE} goes on with it)" if "method" in stored.key_omits else ""
+                raise ParameterError(f"{path} holds a sweep with other settings ({diff}){hint}; use another --store")
             return True
         if path.exists() and any(path.iterdir()):
             raise ParameterError(f"{path} exists and is not a sweep store; use another --store")
@@ -490,6 +504,14 @@ class SweepStore:
             shutil.rmtree(staging, ignore_errors=True)
             shutil.rmtree(trash, ignore_errors=True)
         return ds
+
+
+def _flat(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """A nested dict as one level, the names dotted (solver.method)."""
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        out.update(_flat(v, f"{prefix}{k}.") if isinstance(v, Mapping) else {f"{prefix}{k}": v})
+    return out
 
 
 def _read_manifest(path: Path) -> SweepSettings:
