@@ -97,6 +97,30 @@ def test_edited_metadata_is_refused_on_resume(tmp_path):
     refused(shapeflow("summary", path), "checksum")
 
 
+def test_a_run_file_of_0_1_0_is_read_and_resumed_with_its_stepper(tmp_path):
+    """Compatibility: a run file of 0.1.0 (schema 1, its checksum over the numbers only; tests/data,
+    ``run --preset u-shape --n 10 --t-end 0.05 --n-out 10`` by commit 4638f54) is read, its
+    solver settings without a method are RODAS4's (0.1.0's one stepper), and it goes on to a later
+    t_end as a run of this version with that stepper does, to round-off."""
+    from shapeflow.io.runfile import extend_schedule, settings_of
+    from shapeflow.solve.simulate import resume
+
+    path = tmp_path / "old.nc"
+    path.write_bytes((Path(__file__).parent / "data" / "run_0.1.0_4638f54.nc").read_bytes())
+    ds = sf.load(path)
+    assert int(ds.attrs["schema_version"]) == 1 and settings_of(ds).method == "rodas4"
+    assert sf.summary(ds)["complete"]
+    longer = resume(extend_schedule(ds, 0.1))
+    again = sf.simulate(sf.Params(alpha=50.0), 0.1, n_out=20, grid=sf.Grid(10), settings=sf.SolverSettings(method="rodas4"))
+    assert longer.sizes["t"] == 21 and int(longer.attrs["stat_n_steps"]) == int(again.attrs["stat_n_steps"])
+    np.testing.assert_allclose(longer["state"].values, again["state"].values, rtol=0, atol=1e-10)  # 0.1.0 rounded otherwise
+    damaged = xr.load_dataset(path, engine=ENGINE)
+    damaged["h"].values[1, 1, 0] += 1e-9
+    damaged.to_netcdf(tmp_path / "damaged.nc", engine=ENGINE)
+    with pytest.raises(sf.io.runfile.FileFormatError, match="checksum"):
+        sf.load(tmp_path / "damaged.nc")
+
+
 @pytest.mark.parametrize(
     "attrs, word",
     [

@@ -63,8 +63,10 @@ from shapeflow.numerics.stepping import (
     output_times,
 )
 
-#: 2: the checksum covers the attributes too (1: the numbers only; no longer read).
+#: 2: the checksum covers the attributes too (1, 0.1.0's: the numbers only; read, checked as written).
 SCHEMA_VERSION = 2
+#: The stepper of the runs made before ``SolverSettings.method`` existed (0.1.0): RODAS4.
+METHOD_BEFORE = "rodas4"
 ENGINE = "h5netcdf"
 #: Doubles per frame and per node of a run in memory at its peak (:func:`trajectory_bytes`).
 PEAK_DOUBLES_PER_NODE = 23  # measured 22.2-22.4 (N = 1000-20000, 300-6000 frames; tests/test_hardening.py)
@@ -228,7 +230,7 @@ def profiles_of(ds: xr.Dataset) -> Profiles:
 def settings_of(ds: xr.Dataset) -> SolverSettings:
     """The :class:`SolverSettings` stored in a run Dataset."""
     values = config_of(ds)["solver"]
-    return SolverSettings(**values)
+    return SolverSettings(**{"method": METHOD_BEFORE, **values})  # no method: 0.1.0's one stepper
 
 
 def stepper_of(ds: xr.Dataset) -> StepperState:
@@ -240,6 +242,15 @@ def stepper_of(ds: xr.Dataset) -> StepperState:
 def _plain(value: object) -> object:
     """An attribute value as plain Python (NetCDF gives numpy scalars and arrays back)."""
     return value.tolist() if isinstance(value, (np.ndarray, np.generic)) else value
+
+
+def _numbers_checksum(ds: xr.Dataset) -> str:
+    """The checksum of schema 1 (0.1.0): the coordinates and data variables only."""
+    digest = hashlib.sha256()
+    for name in sorted(ds.coords) + sorted(ds.data_vars):
+        digest.update(name.encode())
+        digest.update(np.ascontiguousarray(ds[name].values).tobytes())
+    return digest.hexdigest()
 
 
 def checksum(ds: xr.Dataset) -> str:
@@ -354,13 +365,9 @@ def load(path: str | os.PathLike) -> xr.Dataset:
         raise FileFormatError(f"{path}: schema version {version!r} is not a version number")
     if version > SCHEMA_VERSION:
         raise FileFormatError(f"{path}: schema version {version} is newer than this shapeflow's ({SCHEMA_VERSION})")
-    if version < SCHEMA_VERSION:
-        raise FileFormatError(
-            f"{path}: schema version {version} (its checksum does not cover the metadata); rerun it with this shapeflow"
-        )
     if "sha256" not in ds.attrs:
         raise FileFormatError(f"{path}: no checksum; not a run file written by shapeflow.io.runfile.save")
-    if ds.attrs["sha256"] != checksum(ds):
+    if ds.attrs["sha256"] != (checksum(ds) if version == SCHEMA_VERSION else _numbers_checksum(ds)):
         raise FileFormatError(f"{path}: the data or metadata do not match the file's checksum (damaged or edited file)")
     _check_metadata(ds, path)
     return ds
