@@ -57,6 +57,7 @@ from shapeflow.model.rod import StepRecord
 from shapeflow.numerics.stepping import (
     COMPLETE,
     INTERRUPTED,
+    METHOD_0_1_0,
     SolverSettings,
     StepperState,
     Trajectory,
@@ -65,8 +66,6 @@ from shapeflow.numerics.stepping import (
 
 #: 2: the checksum covers the attributes too (1, 0.1.0's: the numbers only; read, checked as written).
 SCHEMA_VERSION = 2
-#: The stepper of the runs made before ``SolverSettings.method`` existed (0.1.0): RODAS4.
-_METHOD_BEFORE = "rodas4"
 ENGINE = "h5netcdf"
 #: Doubles per frame and per node of a run in memory at its peak (:func:`trajectory_bytes`).
 PEAK_DOUBLES_PER_NODE = 23  # measured 22.2-22.4 (N = 1000-20000, 300-6000 frames; tests/test_hardening.py)
@@ -230,7 +229,7 @@ def profiles_of(ds: xr.Dataset) -> Profiles:
 def settings_of(ds: xr.Dataset) -> SolverSettings:
     """The :class:`SolverSettings` stored in a run Dataset."""
     values = config_of(ds)["solver"]
-    return SolverSettings(**{"method": _METHOD_BEFORE, **values})  # no method: 0.1.0's one stepper
+    return SolverSettings(**{"method": METHOD_0_1_0, **values})  # no method: 0.1.0's one stepper
 
 
 def stepper_of(ds: xr.Dataset) -> StepperState:

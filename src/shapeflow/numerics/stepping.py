@@ -100,6 +100,9 @@ class SolverSettings:
 #: terms, which a W-method's order tolerates and RODAS's does not (docs/theory.md, "Flows and gravity";
 #: benchmarks/bench_flows.py: 8.7e-7 rad in shear at rtol 1e-6, against RODAS5's 3.0e-4).
 FIELDS_METHOD = "ros34pw2"
+#: The one stepper of 0.1.0, before ``SolverSettings.method`` existed: the method of its run files
+#: and sweep stores, whose solver settings have none (the default has been rodas5 since).
+METHOD_0_1_0 = "rodas4"
 
 
 def default_method(has_fields: bool) -> str:

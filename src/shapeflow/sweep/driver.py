@@ -53,7 +53,7 @@ from shapeflow.analysis.reconstruct import reconstruct_dataset, rigid_motion
 from shapeflow.io.runfile import FileFormatError, write_atomic
 from shapeflow.model.grid import Grid
 from shapeflow.model.params import ACTIVITIES, CHOICES, VECTORS, ParameterError, Params
-from shapeflow.numerics.stepping import SolverFailure, SolverSettings, check_n_out
+from shapeflow.numerics.stepping import METHOD_0_1_0, SolverFailure, SolverSettings, check_n_out
 from shapeflow.numerics.stochastic import SCHEMES
 from shapeflow.solve.brownian import DEFAULT_SCHEME, BrownianFailure
 from shapeflow.solve.simulate import simulate
@@ -220,15 +220,13 @@ class SweepSettings:
         kw = {f.name: d[f.name] for f in fields(cls) if f.name in d and f.name != "key_omits"}
         kw.update({k: t(**d[k]) for k, t in nested.items() if k in d})
         if "solver" in d and "method" not in d["solver"]:
-            kw.update(solver=replace(kw["solver"], method=_METHOD_BEFORE), key_omits=("method",))
+            kw.update(solver=replace(kw["solver"], method=METHOD_0_1_0), key_omits=("method",))
         return cls(**kw)
 
     def key(self) -> str:
         return _digest(self.as_dict())
 
 
-#: The stepper of the stores made before ``SolverSettings.method`` existed (0.1.0; RODAS5 the default since).
-_METHOD_BEFORE = "rodas4"
 #: The fields of :class:`SweepSettings` added after stores existed, with their defaults.
 _LATER_DEFAULTS = {"spacing": "uniform", "discretisation": "finite-volume", "thermal_scheme": DEFAULT_SCHEME}
 
@@ -428,7 +426,7 @@ class SweepStore:
             if stored != settings:
                 a, b = _flat(asdict(stored)), _flat(asdict(settings))
                 diff = ", ".join(f"{k}: stored {a[k]!r} vs given {b[k]!r}" for k in a if k != "key_omits" and a[k] != b[k])
-                hint = f" (a store of 0.1.0: --method {_METHOD_BEFORE} goes on with it)" if "method" in stored.key_omits else ""
+                hint = f" (a store of 0.1.0: --method {METHOD_0_1_0} goes on with it)" if "method" in stored.key_omits else ""
                 raise ParameterError(f"{path} holds a sweep with other settings ({diff}){hint}; use another --store")
             return True
         if path.exists() and any(path.iterdir()):
