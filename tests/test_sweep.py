@@ -441,30 +441,35 @@ def test_cli_sweep_thermal_scheme_runs_that_stepper_for_the_thermal_points(cli, 
 
 
 def test_cli_sweep_starts_its_points_from_a_preset_and_the_chosen_ends_and_drag_law(cli, tmp_path):
-    """--preset and the non-numeric fields (--hydro, --left, ...) set every point before the axes:
-    each stored record is the point function's on those parameters (the hairpin preset; the
-    slender-body drag with the aspect ratio as an axis, whose speed moves with it); --param aspect
-    without --hydro sbt, and --dense-output with it, are refused before anything is written."""
+    """--preset and the non-numeric fields (--hydro, --flow, ...) set every point before the axes:
+    each stored record is the point function's on those parameters (the hairpin preset; a shear
+    flow, with run's default stepper for it; the slender-body drag with the aspect ratio as an
+    axis, whose speed moves with it); --param aspect without --hydro sbt, --dense-output with it or
+    with a field, and a flow without its rate are refused before anything is written."""
     from shapeflow import Params
 
     runner = CliRunner()
     fast = ["--n", "20", "--t-end", "0.1", "--n-out", "200", "--workers", "0", "--quiet"]
     settings = sw.SweepSettings(t_end=0.1, n=20, n_out=200)
+    fields = sw.SweepSettings(t_end=0.1, n=20, n_out=200, solver=SolverSettings(method="ros34pw2"))  # run's default with a flow
     cases = {
-        "hairpin": (["--preset", "hairpin"], [Params.preset("hairpin")]),
+        "hairpin": (["--preset", "hairpin"], [Params.preset("hairpin")], settings),
+        "shear": (["--flow", "shear:5", "--alpha", "50"], [Params(alpha=50.0, flow=(0, 5, 0, 0, 0, 0, 0, 0, 0))], fields),
         "sbt": (["--hydro", "sbt", "--alpha", "50", "--param", "aspect=0.01:0.05:2"],
-                [Params(hydro="sbt", alpha=50.0, aspect=a) for a in (0.01, 0.05)]),
+                [Params(hydro="sbt", alpha=50.0, aspect=a) for a in (0.01, 0.05)], settings),
     }  # fmt: skip
-    for name, (args, expected) in cases.items():
+    for name, (args, expected, chosen) in cases.items():
         store = tmp_path / f"{name}.zarr"
         done = runner.invoke(cli, ["sweep", *args, *fast, "--store", str(store)])
         assert done.exit_code == 0, done.output
         records = sw.SweepStore.open(store).records()
         for params in expected:
-            assert stored_record(records, params) == deterministic(sw.run_point(params.as_dict(), settings)), name
+            assert stored_record(records, params) == deterministic(sw.run_point(params.as_dict(), chosen)), name
     speeds = [stored_record(records, p)["speed"] for p in cases["sbt"][1]]
     assert abs(speeds[1] - speeds[0]) > 1e-2 * speeds[0]  # the drag law reached the runs
-    for args, message in ((["--param", "aspect=0.02"], "give --hydro sbt"), (["--hydro", "sbt", "--dense-output"], "not used by --hydro sbt")):
+    for args, message in ((["--param", "aspect=0.02"], "give --hydro sbt"), (["--hydro", "sbt", "--dense-output"], "not used by --hydro sbt"),
+                          (["--gravity", "0 -1 0", "--dense-output"], "not used with --flow or --gravity"),
+                          (["--flow", "shear"], "the rate is missing")):  # fmt: skip
         refused = runner.invoke(cli, ["sweep", "--alpha", "50", *args, *fast, "--store", str(tmp_path / "no.zarr")])
         assert refused.exit_code == 2 and message in refused.output, refused.output
         assert not (tmp_path / "no.zarr").exists()

@@ -7,6 +7,7 @@ partial result is written, flagged), 130/143 interrupted by SIGINT/SIGTERM.
 from __future__ import annotations
 
 import functools
+import math
 import os
 import tempfile
 from collections.abc import Callable
@@ -14,6 +15,8 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import typer
+
+from shapeflow.cli.defaults import FIELDS_METHOD
 
 EXIT_REFUSED = 2
 EXIT_SOLVER = 3
@@ -154,6 +157,50 @@ def refuse_redraw_if_active(scheme: str | None, active: dict[str, float], anisot
             f"--thermal-scheme {scheme} needs an isotropic drag ({shown}): its pose correction after the redraw is "
             "the isotropic drag's; leave --thermal-scheme out (shifted-euler)"
         )
+
+
+#: Help of ``--flow`` (run, sweep).
+FLOW_HELP = (
+    "Background flow u(x) = G x in the lab [1/T] (docs: theory, Flows and gravity): shear:RATE "
+    "(u = RATE y e_x, vorticity -RATE e_z), extension:RATE (planar: u = RATE (x, -y, 0), stretching along x, "
+    "compressing along y for RATE > 0) or nine numbers \"G11 G12 ... G33\" row by row (trace 0). The rod's first "
+    "cell starts at the origin along x. The stepper's Jacobian leaves out the flow's pose terms, so a run with a flow "
+    f"or gravity uses {FIELDS_METHOD} without --method (a W-method keeps its order: rigid motion to ~1e-6 at the "
+    "default --rtol); rodas5 would need --rtol 1e-9 for that [default: none]."
+)
+#: Help of ``--gravity`` (run, sweep).
+GRAVITY_HELP = "Uniform body force density \"gx gy gz\" in the lab [kR_perp/L^3] (force per length) [default: none]."
+
+#: Named background flows of ``--flow KIND:RATE``: G (row by row) per unit rate.
+FLOWS = {"shear": (0, 1, 0, 0, 0, 0, 0, 0, 0), "extension": (1, 0, 0, 0, -1, 0, 0, 0, 0)}
+
+
+def parse_numbers(option: str, text: str, size: int) -> tuple[float, ...]:
+    """``size`` finite numbers separated by spaces or commas, or ParameterError naming ``option``."""
+    from shapeflow.model.params import ParameterError
+
+    try:
+        values = tuple(float(x) for x in text.replace(",", " ").split())
+    except ValueError:
+        values = ()
+    if len(values) != size or not all(math.isfinite(x) for x in values):
+        raise ParameterError(f"{option} {text!r}: {size} finite number{'s' if size > 1 else ''} required")
+    return values
+
+
+def parse_flow(text: str) -> tuple[float, ...]:
+    """The velocity gradient (9,) of ``--flow``: shear:RATE, extension:RATE or nine numbers."""
+    from shapeflow.model.params import ParameterError
+
+    kind, colon, rate = text.partition(":")
+    if not colon and kind.strip() in FLOWS:
+        raise ParameterError(f"--flow {text!r}: the rate is missing; give {kind.strip()}:RATE (RATE in 1/T, a finite number)")
+    if not colon:
+        return parse_numbers("--flow", text, 9)
+    if kind.strip() not in FLOWS:
+        raise ParameterError(f"--flow {text!r}: allowed: {', '.join(f'{k}:RATE' for k in FLOWS)} or nine numbers G11 ... G33")
+    (value,) = parse_numbers(f"--flow {kind}:RATE", rate, 1)
+    return tuple(value * g for g in FLOWS[kind.strip()])
 
 
 #: Sign conventions of the activities (docs/theory.md, "The model"): either sign is physical.

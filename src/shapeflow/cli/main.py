@@ -23,6 +23,8 @@ from shapeflow.cli.common import (
     DENSE_OUTPUT_HELP,
     DISCRETISATION_HELP,
     EXIT_SOLVER,
+    FLOW_HELP,
+    GRAVITY_HELP,
     METHOD_HELP,
     OVERWRITE_HELP,
     SIGNS,
@@ -31,6 +33,8 @@ from shapeflow.cli.common import (
     check_output,
     fail,
     parse_expression,
+    parse_flow,
+    parse_numbers,
     refuse_bad_input,
     refuse_redraw_if_active,
 )
@@ -185,41 +189,10 @@ LOAD_HELP = {
     "drag_ratio": "g_par/g_perp of the translational drag (> 0; 1: isotropic, the paper's; 0.5: resistive force "
     "theory) [default: 1, or the preset's].",
     "rot_drag_ratio": "g_par/g_perp of the rotational drag (> 0; 1: isotropic, the paper's) [default: 1, or the preset's].",
-    "flow": "Background flow u(x) = G x in the lab [1/T] (docs: theory, Flows and gravity): shear:RATE "
-    "(u = RATE y e_x, vorticity -RATE e_z), extension:RATE (planar: u = RATE (x, -y, 0), stretching along x, "
-    "compressing along y for RATE > 0) or nine numbers \"G11 G12 ... G33\" row by row (trace 0). The rod's first "
-    "cell starts at the origin along x. The stepper's Jacobian leaves out the flow's pose terms, so a run with a flow "
-    f"or gravity uses {FIELDS_METHOD} without --method (a W-method keeps its order: rigid motion to ~1e-6 at the "
-    "default --rtol); rodas5 would need --rtol 1e-9 for that [default: none].",
-    "gravity": "Uniform body force density \"gx gy gz\" in the lab [kR_perp/L^3] (force per length) [default: none].",
+    "flow": FLOW_HELP,
+    "gravity": GRAVITY_HELP,
 }
 
-#: Named background flows of ``--flow KIND:RATE``: G (row by row) per unit rate.
-FLOWS = {"shear": (0, 1, 0, 0, 0, 0, 0, 0, 0), "extension": (1, 0, 0, 0, -1, 0, 0, 0, 0)}
-
-
-def _numbers(option: str, text: str, size: int) -> tuple[float, ...]:
-    """``size`` finite numbers separated by spaces or commas, or ParameterError naming ``option``."""
-    try:
-        values = tuple(float(x) for x in text.replace(",", " ").split())
-    except ValueError:
-        values = ()
-    if len(values) != size or not all(math.isfinite(x) for x in values):
-        raise ParameterError(f"{option} {text!r}: {size} finite number{'s' if size > 1 else ''} required")
-    return values
-
-
-def parse_flow(text: str) -> tuple[float, ...]:
-    """The velocity gradient (9,) of ``--flow``: shear:RATE, extension:RATE or nine numbers."""
-    kind, colon, rate = text.partition(":")
-    if not colon and kind.strip() in FLOWS:
-        raise ParameterError(f"--flow {text!r}: the rate is missing; give {kind.strip()}:RATE (RATE in 1/T, a finite number)")
-    if not colon:
-        return _numbers("--flow", text, 9)
-    if kind.strip() not in FLOWS:
-        raise ParameterError(f"--flow {text!r}: allowed: {', '.join(f'{k}:RATE' for k in FLOWS)} or nine numbers G11 ... G33")
-    (value,) = _numbers(f"--flow {kind}:RATE", rate, 1)
-    return tuple(value * g for g in FLOWS[kind.strip()])
 
 
 #: Help of the options of ``run`` for the drag law (docs/theory.md, "Slender-body theory in the integrator");
@@ -424,7 +397,7 @@ def run(
         activities = {"alpha": alpha, "beta": beta, "delta": delta, "eps": eps, "p": tangential_force}
         numbers, profiles = _split_activities(activities, profile or [])
         ends = {"left": left, "right": right, "tip_force": tip_force, "tip_torque": tip_torque, "tip_load": tip_load}
-        fields = {"flow": None if flow is None else parse_flow(flow), "gravity": None if gravity is None else _numbers("--gravity", gravity, 3)}
+        fields = {"flow": None if flow is None else parse_flow(flow), "gravity": None if gravity is None else parse_numbers("--gravity", gravity, 3)}
         given = numbers | {k: v for k, v in (ends | {"drag_ratio": drag_ratio, "rot_drag_ratio": rot_drag_ratio} | fields).items() if v is not None}
         given |= {k: v for k, v in {"hydro": hydro, "aspect": aspect, "radius_profile": radius_profile}.items() if v is not None}
         params = Params.preset(preset, **given) if preset else Params(**given)

@@ -21,15 +21,19 @@ from shapeflow.cli.common import (
     DENSE_OUTPUT_HELP,
     DISCRETISATION_HELP,
     EXIT_SOLVER,
+    FLOW_HELP,
+    GRAVITY_HELP,
     METHOD_HELP,
     OVERWRITE_HELP,
     THERMAL_SCHEME_HELP,
     check_output,
     fail,
+    parse_flow,
+    parse_numbers,
     refuse_bad_input,
     refuse_redraw_if_active,
 )
-from shapeflow.cli.defaults import METHOD
+from shapeflow.cli.defaults import FIELDS_METHOD, METHOD
 
 EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
 
@@ -128,6 +132,8 @@ def sweep(
     left: Annotated[str | None, typer.Option(help=CHOICE_HELP["left"])] = None,
     right: Annotated[str | None, typer.Option(help=CHOICE_HELP["right"])] = None,
     tip_load: Annotated[str | None, typer.Option(help=CHOICE_HELP["tip_load"])] = None,
+    flow: Annotated[str | None, typer.Option(help=f"Every point's {FLOW_HELP[0].lower()}{FLOW_HELP[1:]}")] = None,
+    gravity: Annotated[str | None, typer.Option(help=f"Every point's {GRAVITY_HELP[0].lower()}{GRAVITY_HELP[1:]}")] = None,
     seeds: Annotated[
         int, typer.Option(help="Noise seeds per thermal point: the seeds 0 .. K-1, each its own record; the store's view "
                           "adds each outcome's mean and standard error over them (<name>_mean, <name>_sem, n_seeds).")
@@ -145,7 +151,7 @@ def sweep(
     max_steps: Annotated[int, typer.Option(help="Step budget per run.")] = 5_000_000,
     spacing: Annotated[str, typer.Option(help="Grid spacing: uniform or clustered.")] = "uniform",
     discretisation: Annotated[str, typer.Option(help=DISCRETISATION_HELP)] = "finite-volume",
-    method: Annotated[str | None, typer.Option(help=f"{METHOD_HELP} [default: {METHOD}].")] = None,
+    method: Annotated[str | None, typer.Option(help=f"{METHOD_HELP} [default: {METHOD}; {FIELDS_METHOD} with --flow or --gravity].")] = None,
     dense_output: Annotated[bool, typer.Option(help=DENSE_OUTPUT_HELP)] = False,
     thermal_scheme: Annotated[str | None, typer.Option(help=f"{THERMAL_SCHEME_HELP} Needs a point at --temperature > 0.")] = None,
     lyapunov_t: Annotated[
@@ -189,16 +195,18 @@ def sweep(
     counts = {name: spec_count(spec, name) for name, spec in specs.items()}
     check_size({**counts, "seeds": max(seeds, 1)})  # before any value is built
     axes = {name: parse_values(spec, name) for name, spec in specs.items()}
-    solver = SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps, dense_output=dense_output, **({} if method is None else {"method": method}))
+    choices = {"hydro": hydro, "radius_profile": radius_profile, "left": left, "right": right, "tip_load": tip_load,
+               "flow": None if flow is None else parse_flow(flow), "gravity": None if gravity is None else parse_numbers("--gravity", gravity, 3)}  # fmt: skip
+    choices = {name: value for name, value in choices.items() if value is not None}
+    base = Params.preset(preset, **choices) if preset else Params(**choices)
+    chosen = (FIELDS_METHOD if base.has_fields else None) if method is None else method  # as run's default
+    solver = SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps, dense_output=dense_output, **({} if chosen is None else {"method": chosen}))
     settings = SweepSettings(
         t_end=t_end, n=n, n_out=n_out, solver=solver, lyapunov_t=lyapunov_t, spacing=spacing, discretisation=discretisation,
         **({} if thermal_scheme is None else {"thermal_scheme": thermal_scheme}),
     )  # fmt: skip
     if scheduler and workers is not None:
         raise ParameterError("give --workers (local pool) or --scheduler (Dask cluster), not both")
-    choices = {"hydro": hydro, "radius_profile": radius_profile, "left": left, "right": right, "tip_load": tip_load}
-    choices = {name: value for name, value in choices.items() if value is not None}
-    base = Params.preset(preset, **choices) if preset else Params(**choices)
     points = with_seeds(grid_points(axes, base), seeds)
     if seeds > 1 and not any(float(p.get("temperature", 0.0)) > 0.0 for p in points):
         raise ParameterError(
@@ -251,6 +259,11 @@ def _refuse_unsupported(points: list[dict[str, float]], settings, method_given: 
         raise ParameterError(
             f"{', '.join(given)}: not used by the thermal points (--temperature > 0), which take fixed steps with the "
             "thermal stepper; leave them out, or sweep the deterministic points (--temperature 0) on their own"
+        )
+    if settings.solver.dense_output and any(Params(**split_seed(p)[0]).has_fields for p in points):
+        raise ParameterError(
+            "--dense-output: not used with --flow or --gravity, which end a step at every frame (the base frame's "
+            "rotation vector is wrapped there); leave it out"
         )
     if given and any(p.get("hydro") == "sbt" for p in points):
         raise ParameterError(
