@@ -205,7 +205,7 @@ class SweepSettings:
 
     def as_dict(self) -> dict[str, Any]:
         """The fields, the solver's by :meth:`SolverSettings.as_dict`; a field added later enters
-        only away from its default (:data:`_LATER_DEFAULTS`), so the keys of the stores made
+        only away from its default (``_LATER_DEFAULTS``), so the keys of the stores made
         before it stay."""
         d = {**asdict(self), "solver": self.solver.as_dict()}
         del d["key_omits"]
