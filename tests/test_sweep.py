@@ -357,6 +357,28 @@ def test_cli_sweep_then_phase_diagram(cli, tmp_path):
     assert figure.stat().st_size > 0 and "straight" in drawn.stdout and "total" in drawn.stdout
 
 
+def test_phase_diagram_draws_the_paper_rods_curves_over_the_paper_rods_plane_only(cli, tmp_path):
+    """The linear-stability curves of Fig. 3g are the paper's free rod's: over an (alpha, beta)
+    sweep of a clamped rod they would be another rod's. The view records the parameters that the
+    whole sweep ran with away from the defaults (``params_json``), and phase-diagram draws no curves
+    when there are any, saying why."""
+    from shapeflow.viz.phase_plots import stability_curves
+
+    runner = CliRunner()
+    store = tmp_path / "clamped.zarr"
+    args = ["sweep", "--left", "clamped", "--alpha", "30:60:2", "--beta", "0:2:2", *FAST_ARGS, "--store", str(store), "--workers", "0", "--quiet"]
+    assert runner.invoke(cli, args).exit_code == 0
+    view = sw.SweepStore.open(store).write_view()
+    assert json.loads(view.attrs["params_json"]) == {"left": "clamped"}
+    assert stability_curves(view) is None
+    drawn = runner.invoke(cli, ["phase-diagram", str(store), "--out", str(tmp_path / "p.png"), "--json"])
+    assert drawn.exit_code == 0 and json.loads(drawn.stdout)["boundaries"] is False
+    told = runner.invoke(cli, ["phase-diagram", str(store), "--out", str(tmp_path / "q.png")])
+    assert "no stability curves" in told.stdout and '{"left": "clamped"}' in told.stdout
+    paper = sw.sweep_dataset([{**r, "params": {**r["params"], "left": "free"}} for r in sw.SweepStore.open(store).records().values()], FAST)
+    assert json.loads(paper.attrs["params_json"]) == {}  # alpha and beta vary; every other field at its default
+
+
 def test_cli_refuses_bad_input_and_reports_failures(cli, tmp_path):
     runner = CliRunner()
     store = tmp_path / "sweep.zarr"

@@ -332,6 +332,7 @@ def phase_diagram(
     (mean, standard error, seeds) are printed too."""
     from shapeflow.sweep.driver import SweepStore
     from shapeflow.viz.phase_plots import (
+        NO_CURVES,
         class_counts,
         phase_diagram_figure,
         plane_axes,
@@ -360,7 +361,7 @@ def phase_diagram(
     missing = boundaries and curves is None
     typer.echo(
         f"figure: {path}"
-        + (" (no stability curves: not the (alpha, beta) plane at delta = eps = 0)" if missing else "")
+        + (f" (no stability curves: {NO_CURVES}; this sweep's fixed parameters: {view.attrs['params_json']})" if missing else "")
     )
 
 

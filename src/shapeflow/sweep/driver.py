@@ -622,9 +622,18 @@ def sweep_dataset(records: Sequence[Mapping[str, Any]], settings: SweepSettings)
     if sample is not None:
         coords["kt"] = ("kt", np.pad(np.array(sample["t"]), (0, kt - len(sample["t"])), constant_values=np.nan))
         coords["ku"] = ("ku", np.array(sample["u"]))
-    return xr.Dataset(
-        data, coords=coords, attrs={"settings_json": json.dumps(settings.as_dict()), "settings_key": settings.key()}
-    )
+    attrs = {"settings_json": json.dumps(settings.as_dict()), "settings_key": settings.key(), "params_json": json.dumps(common_params(records))}
+    return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def common_params(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """The Params fields away from their defaults with the same value at every record's point
+    (the ends, drag law, fields or stiffnesses that the whole sweep ran with; a view's ``params_json``)."""
+    if not records:
+        return {}
+    defaults = {f.name: list(f.default) if isinstance(f.default, tuple) else f.default for f in fields(Params)}
+    first = records[0]["params"]
+    return {k: v for k, v in first.items() if v != defaults.get(k, ...) and all(r["params"].get(k, ...) == v for r in records)}
 
 
 # ----------------------------------------------------------------------------

@@ -120,10 +120,19 @@ def plot_quantity(ax: Axes, cells: dict[str, list], x: str, y: str, name: str) -
     ax.set(xlabel=_symbol(x), ylabel=_symbol(y))
 
 
+#: Why :func:`stability_curves` draws none: the curves are the paper's free rod's at delta = eps = 0.
+NO_CURVES = "not the (alpha, beta) plane of the paper's rod at delta = eps = 0"
+
+
 def stability_curves(view: xr.Dataset) -> Boundaries | None:
     """The (alpha, beta) linear-stability curves of :mod:`shapeflow.solve.stability`, traced in a box
-    holding both the sweep and the exceptional point; None unless delta = eps = 0 in the sweep."""
+    holding both the sweep and the exceptional point; None unless delta = eps = 0 in the sweep and
+    every other parameter is the paper's default (its ``params_json``: no clamped end, other drag
+    law, stiffness, field or temperature, for which the curves would be another rod's)."""
     if any(float(np.abs(view[a]).max()) > 0 for a in ("delta", "eps")):
+        return None
+    other = set(json.loads(view.attrs.get("params_json", "{}"))) - {"alpha", "beta"}
+    if other:
         return None
     default = Box()
     return stability_boundaries(
