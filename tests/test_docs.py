@@ -151,6 +151,23 @@ def theory_sections() -> dict[str, str]:
     return {title: body for title, body in sections.items() if "$$" in body or "```{math}" in body}
 
 
+def test_every_import_in_the_pages_code_blocks_works():
+    """The imports of every Python code block of the pages and the README run (the cluster how-to
+    imported ``SweepSettings`` from ``shapeflow.sweep``, which has none, and ``phase_plots`` from ``shapeflow``)."""
+    pages = [ROOT / "README.md", *sorted(DOCS.glob("*.md")), *sorted(DOCS.glob("*/*.md"))]
+    blocks = [(page, block) for page in pages for block in re.findall(r"```python\n(.*?)```", page.read_text(), re.S)]
+    assert len(blocks) >= 5  # the pattern finds the blocks
+    for page, block in blocks:
+        tree = ast.parse(block)
+        imports = [node for node in ast.walk(tree) if isinstance(node, (ast.Import, ast.ImportFrom))]
+        names: dict[str, object] = {}
+        for node in imports:
+            exec(compile(ast.Module(body=[node], type_ignores=[]), str(page), "exec"), names)  # the import only
+        for node in ast.walk(tree):  # attributes of imported modules that the block uses
+            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and inspect.ismodule(names.get(node.value.id)):
+                assert hasattr(names[node.value.id], node.attr), (page.name, f"{node.value.id}.{node.attr}")
+
+
 def test_theory_page_has_the_required_equation_sections():
     titles = " | ".join(theory_sections()).lower()
     for topic in ("shape-space system", "boundary conditions", "reconstruction", "slow-manifold operator",
