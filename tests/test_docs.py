@@ -168,6 +168,36 @@ def test_every_import_in_the_pages_code_blocks_works():
                 assert hasattr(names[node.value.id], node.attr), (page.name, f"{node.value.id}.{node.attr}")
 
 
+def test_every_option_in_the_pages_command_lines_exists():
+    """Every ``shapeflow ...`` line of the bash blocks of the pages and the README names a command
+    that exists and only options it has (a renamed or removed flag would leave a recipe that fails)."""
+    import shlex
+
+    import typer
+
+    from shapeflow.cli.main import app
+
+    root = typer.main.get_command(app)
+    pages = [ROOT / "README.md", *sorted(DOCS.glob("*.md")), *sorted(DOCS.glob("*/*.md"))]
+    lines = [(page.name, line) for page in pages for block in re.findall(r"```bash\n(.*?)```", page.read_text(), re.S)
+             for line in block.splitlines()]  # fmt: skip
+    checked = 0
+    for page, line in lines:
+        for part in line.split(";"):
+            words = shlex.split(re.sub(r"\[(--[^\]]*)\]", r"\1", part.split(" #")[0]))
+            if len(words) < 2 or not words[0].endswith("shapeflow"):
+                continue
+            command, rest = root, words[1:]
+            while rest and getattr(command, "commands", None) and rest[0] in command.commands:
+                command, rest = command.commands[rest[0]], rest[1:]
+            assert not getattr(command, "commands", None) or not rest or rest[0].startswith("--"), (page, part)
+            known = {opt for param in command.params for opt in (*param.opts, *param.secondary_opts)} | {"--help"}
+            unknown = [w.split("=")[0] for w in rest if w.startswith("--") and w.split("=")[0] not in known]
+            assert not unknown, (page, part, unknown)
+            checked += 1
+    assert checked >= 20  # the pattern finds the command lines
+
+
 def test_theory_page_has_the_required_equation_sections():
     titles = " | ".join(theory_sections()).lower()
     for topic in ("shape-space system", "boundary conditions", "reconstruction", "slow-manifold operator",
