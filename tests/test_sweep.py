@@ -497,6 +497,25 @@ def test_cli_sweep_starts_its_points_from_a_preset_and_the_chosen_ends_and_drag_
         assert not (tmp_path / "no.zarr").exists()
 
 
+def test_phase_diagram_refuses_a_store_whose_points_differ_in_their_ends(cli, tmp_path):
+    """Two sweeps of one (alpha, beta) grid added to one store, free and clamped at the left (the
+    same settings, so the store takes both): the view names the end (a coordinate ``left``) and the
+    plane is refused, by name, instead of drawing each clamped point over the free one (and
+    --quantity keeping one of the two)."""
+    runner = CliRunner()
+    store = tmp_path / "mixed.zarr"
+    grid = ["--alpha", "0:40:2", "--beta", "0:2:2", *FAST_ARGS, "--store", str(store), "--workers", "0", "--quiet"]
+    for ends in ([], ["--left", "clamped"]):
+        done = runner.invoke(cli, ["sweep", *grid, *ends])
+        assert done.exit_code == 0, done.output
+    view = sw.SweepStore.open(store).view()
+    assert sorted(set(view["left"].values)) == ["clamped", "free"] and "right" not in view.coords
+    for extra in ([], ["--quantity", "speed"]):
+        drawn = runner.invoke(cli, ["phase-diagram", str(store), "--out", str(tmp_path / "p.png"), "--no-boundaries", *extra])
+        assert drawn.exit_code == 2 and "also varies left" in drawn.output, drawn.output
+        assert not (tmp_path / "p.png").exists()
+
+
 def stored_record(records: dict[str, dict], params) -> dict:
     """The stored record of ``params`` (a Params), without its machine-dependent part."""
     (found,) = [r for r in records.values() if r["params"] == params.as_dict()]

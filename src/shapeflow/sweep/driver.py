@@ -123,6 +123,10 @@ def check_size(counts: Mapping[str, int]) -> int:
 #: Params fields a sweep may take as axes: every numeric one (the activities, temperature,
 #: stiffnesses, drags, length, p, drag ratios, tip loads).
 AXES = tuple(f.name for f in fields(Params) if f.name not in CHOICES and f.name not in VECTORS)  # numbers only
+#: Params fields that are not numbers (ends, tip load, drag law, flow, gravity): never axes, but a
+#: coordinate of the view where a store's points differ in them (points of sweeps with other
+#: --preset, --left, --hydro, --flow ... added to one store), so that they are not taken for one point.
+WORDS = tuple(f.name for f in fields(Params) if f.name not in AXES)
 
 
 def grid_points(axes: Mapping[str, Sequence[float]], base: Params | None = None) -> list[dict[str, float]]:
@@ -544,6 +548,12 @@ def _param(record: Mapping[str, Any], name: str) -> float:
     return float(record["params"].get(name, Params.__dataclass_fields__[name].default))
 
 
+def _word(record: Mapping[str, Any], name: str) -> str:
+    """A record's value of the non-numeric Params field ``name`` as text (a vector as JSON)."""
+    value = record["params"].get(name, Params.__dataclass_fields__[name].default)
+    return value if isinstance(value, str) else json.dumps([float(x) for x in value])
+
+
 def _sort_key(record: Mapping[str, Any]) -> tuple:
     """Activities first (as before seeds and other axes existed), then the other fields, then the seed."""
     others = [name for name in AXES if name not in ACTIVITIES]
@@ -616,6 +626,8 @@ def sweep_dataset(records: Sequence[Mapping[str, Any]], settings: SweepSettings)
     }
     varying = [a for a in AXES if a not in (*ACTIVITIES, "temperature") and len({_param(r, a) for r in records}) > 1]
     coords = {a: ("point", np.array([_param(r, a) for r in records], dtype=float)) for a in (*ACTIVITIES, "temperature", *varying)}
+    words = [w for w in WORDS if len({_word(r, w) for r in records}) > 1]
+    coords |= {w: ("point", np.array([_word(r, w) for r in records], dtype=object)) for w in words}
     coords["seed"] = ("point", np.array([r.get("seed", 0) for r in records], dtype=np.int64))
     coords["key"] = ("point", np.array([r["key"] for r in records], dtype=object))
     sample = next((r["kymograph"] for r in records if r.get("kymograph")), None)

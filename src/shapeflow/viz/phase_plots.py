@@ -22,7 +22,7 @@ from matplotlib.patches import Patch
 from shapeflow.analysis.attractors import CLASSES
 from shapeflow.model.params import ACTIVITIES, ParameterError
 from shapeflow.solve.stability import Boundaries, Box, stability_boundaries
-from shapeflow.sweep.driver import AXES, SCALARS, THERMAL_SCALARS
+from shapeflow.sweep.driver import AXES, SCALARS, THERMAL_SCALARS, WORDS
 from shapeflow.viz.style import new_figure, save_figure
 
 #: Classes drawn, in legend order, with their colours (failed points in black).
@@ -37,8 +37,8 @@ def class_counts(view: xr.Dataset) -> dict[str, int]:
 
 
 def plane_axes(view: xr.Dataset, x: str, y: str) -> None:
-    """Refuse a plane whose other swept parameters vary (they would be drawn on top of each
-    other); the axes are swept parameters of the view (activities, ``temperature``, ``--param``
+    """Refuse a plane whose other swept parameters vary, numbers or words (ends, drag law, flow:
+    the points would be drawn on top of each other); the axes are swept parameters of the view (activities, ``temperature``, ``--param``
     axes). The seeds are merged, not an axis."""
     allowed = [a for a in AXES if a in view.variables]
     for name in (x, y):
@@ -47,6 +47,7 @@ def plane_axes(view: xr.Dataset, x: str, y: str) -> None:
     if x == y:
         raise ParameterError(f"the two axes must differ (both {x!r})")
     varying = [a for a in allowed if a not in (x, y) and np.unique(view[a].values).size > 1]
+    varying += [w for w in WORDS if w in view.variables and np.unique(view[w].values.astype(str)).size > 1]
     if varying:
         raise ParameterError(f"the store also varies {', '.join(varying)}: a ({x}, {y}) plane needs them fixed")
 
