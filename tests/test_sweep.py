@@ -379,6 +379,22 @@ def test_phase_diagram_draws_the_paper_rods_curves_over_the_paper_rods_plane_onl
     assert json.loads(paper.attrs["params_json"]) == {}  # alpha and beta vary; every other field at its default
 
 
+def test_an_interrupted_sweep_counts_its_own_points_not_the_whole_store(cli, tmp_path, monkeypatch):
+    """The message of an interrupted sweep: the points of this command stored so far, out of its
+    (distinct) points; a store holding other points too said '4 of 1 points stored'."""
+    runner = CliRunner()
+    store = tmp_path / "sweep.zarr"
+    base = [*FAST_ARGS, "--store", str(store), "--workers", "0", "--quiet"]
+    assert runner.invoke(cli, ["sweep", "--alpha", "30:60:2", "--beta", "0:2:2", *base]).exit_code == 0
+
+    def interrupted(*args, **kwargs):
+        raise cli_sweep.Interrupted(signal.SIGINT)
+
+    monkeypatch.setattr(sw, "run_sweep", interrupted)
+    stopped = runner.invoke(cli, ["sweep", "--alpha", "30:31:2", "--beta", "0", *base])
+    assert stopped.exit_code == 130 and "with 1 of 2 points stored" in stopped.output, stopped.output
+
+
 def test_cli_refuses_bad_input_and_reports_failures(cli, tmp_path):
     runner = CliRunner()
     store = tmp_path / "sweep.zarr"

@@ -183,6 +183,7 @@ def sweep(
         check_size,
         grid_points,
         parse_values,
+        point_key,
         run_sweep,
         spec_count,
         with_seeds,
@@ -219,14 +220,15 @@ def sweep(
         executor = DaskExecutor(scheduler)
     else:
         executor = InlineExecutor() if workers == 0 else LocalExecutor(workers)
+    target = SweepStore(store, settings)  # before a signal can arrive: the message below reads it
     try:
         with _stop_on_signals(), executor, _progress(quiet) as progress:
-            target = SweepStore(store, settings)
             report = run_sweep(target, points, executor, progress, retry_failed)
     except Interrupted as stop:
-        kept = len(target.records())
+        keys = {point_key(p, target.settings) for p in points}  # this sweep's points, not the whole store's
+        kept = len(keys & target.records().keys())
         fail(
-            f"sweep interrupted ({stop}) with {kept} of {len(points)} points stored in {store}: "
+            f"sweep interrupted ({stop}) with {kept} of {len(keys)} points stored in {store}: "
             "rerun the same command to go on",
             EXIT_CODES[stop.signum],
         )
