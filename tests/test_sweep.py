@@ -162,6 +162,16 @@ def test_a_store_of_other_settings_is_refused_by_name_for_a_later_field(tmp_path
         sw.SweepStore(tmp_path / "u.zarr", sw.SweepSettings(t_end=0.05, n=12, n_out=50, spacing="clustered"))
 
 
+def test_a_lyapunov_run_too_short_for_its_blocks_is_refused_up_front():
+    """--lyapunov-t shorter than the exponent's ten blocks of two intervals failed at every point, after
+    its run, as a worker error retried once (exit 3); the settings refuse it, naming the shortest."""
+    shortest = sw.lyapunov_t_min()
+    with pytest.raises(ParameterError, match=rf"--lyapunov-t.*>= {shortest:g} T"):
+        sw.SweepSettings(t_end=0.05, n=12, n_out=50, lyapunov_t=0.01)
+    record = sw.run_point({"alpha": 50.0}, sw.SweepSettings(t_end=0.05, n=12, n_out=50, lyapunov_t=shortest))
+    assert record["status"] == "ok" and record["lyapunov"]["n_intervals"] >= 20
+
+
 def test_run_point_is_pure():
     a, b = sw.run_point({"alpha": 50.0}, FAST), sw.run_point({"alpha": 50.0}, FAST)
     assert deterministic(a) == deterministic(b)

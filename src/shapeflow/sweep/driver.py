@@ -195,6 +195,11 @@ class SweepSettings:
             raise ParameterError(f"t_end={self.t_end} must be finite and > 0")
         if not (math.isfinite(self.lyapunov_t) and self.lyapunov_t >= 0):
             raise ParameterError(f"lyapunov_t={self.lyapunov_t} must be finite and >= 0")
+        if 0 < self.lyapunov_t and not _lyapunov_blocks_fit(self.lyapunov_t):
+            raise ParameterError(
+                f"lyapunov_t={self.lyapunov_t} (--lyapunov-t): too short for the exponent's confidence interval; "
+                f"allowed: 0 (none) or >= {lyapunov_t_min():g} T"
+            )
         check_n_out(self.n_out, 2)  # as a run's: at most MAX_OUTPUTS (each point's run would fail beyond)
         for name in ("kymograph_t", "kymograph_u"):
             if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 2:
@@ -229,6 +234,27 @@ class SweepSettings:
 
     def key(self) -> str:
         return _digest(self.as_dict())
+
+
+def _lyapunov_defaults() -> dict[str, Any]:
+    import inspect
+
+    return {k: v.default for k, v in inspect.signature(largest_lyapunov).parameters.items()}
+
+
+def _lyapunov_blocks_fit(t_run: float) -> bool:
+    """Whether a Lyapunov run of ``t_run`` [T] by :func:`largest_lyapunov` at its defaults (renormalised
+    every tau, the first ``discard`` of the intervals dropped) makes its ``n_blocks`` blocks of >= 2
+    intervals: a shorter one fails at every point, after the point's run."""
+    d = _lyapunov_defaults()
+    m = round(t_run / d["tau"])
+    return m - round(d["discard"] * m) >= 2 * d["n_blocks"]
+
+
+def lyapunov_t_min() -> float:
+    """The shortest ``lyapunov_t`` [T], a whole number of renormalisation intervals, that :func:`_lyapunov_blocks_fit`."""
+    tau = _lyapunov_defaults()["tau"]
+    return next(m * tau for m in itertools.count(1) if _lyapunov_blocks_fit(m * tau))
 
 
 #: The fields of :class:`SweepSettings` added after stores existed, with their defaults.
