@@ -405,6 +405,21 @@ def test_an_interrupted_sweep_counts_its_own_points_not_the_whole_store(cli, tmp
     assert stopped.exit_code == 130 and "with 1 of 2 points stored" in stopped.output, stopped.output
 
 
+def test_cli_sweep_refuses_a_lyapunov_run_that_no_point_would_make(cli, tmp_path):
+    """--lyapunov-t with thermal points only: run_point skips the exponent at temperature > 0, so the
+    option was accepted and silently ignored; refused, with nothing written. With a deterministic
+    point in the grid it is that point's."""
+    runner = CliRunner()
+    args = [*FAST_ARGS, "--lyapunov-t", "0.05", "--workers", "0", "--quiet"]
+    store = tmp_path / "thermal.zarr"
+    refused = runner.invoke(cli, ["sweep", "--temperature", "0.1", *args, "--store", str(store)])
+    assert refused.exit_code == 2 and "--lyapunov-t" in refused.output and not store.exists(), refused.output
+    mixed = runner.invoke(cli, ["sweep", "--temperature", "0:0.1:2", "--alpha", "50", *args, "--store", str(store)])
+    assert mixed.exit_code == 0, mixed.output
+    exponents = {r["params"].get("temperature", 0.0): r["lyapunov"] for r in sw.SweepStore.open(store).records().values()}
+    assert exponents[0.1] is None and exponents[0.0]["exponent"] < 0
+
+
 def test_cli_refuses_bad_input_and_reports_failures(cli, tmp_path):
     runner = CliRunner()
     store = tmp_path / "sweep.zarr"

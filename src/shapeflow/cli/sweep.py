@@ -155,7 +155,7 @@ def sweep(
     dense_output: Annotated[bool, typer.Option(help=DENSE_OUTPUT_HELP)] = False,
     thermal_scheme: Annotated[str | None, typer.Option(help=f"{THERMAL_SCHEME_HELP} Needs a point at --temperature > 0.")] = None,
     lyapunov_t: Annotated[
-        float, typer.Option(help="Run length of the Lyapunov exponent per point [T] (0: none).")
+        float, typer.Option(help="Run length of the Lyapunov exponent per deterministic point [T] (0: none; not for the thermal points).")
     ] = 0.0,
     workers: Annotated[
         int | None, typer.Option(help="Local worker processes [default: one per core]; 0: in this process.")
@@ -271,6 +271,11 @@ def _refuse_unsupported(points: list[dict[str, float]], settings, method_given: 
         raise ParameterError(
             f"{', '.join(given)}: not used by --hydro sbt, which runs scipy's BDF with an analytic dense Jacobian "
             "(--rtol, --atol and --max-steps apply to it); leave them out"
+        )
+    if settings.lyapunov_t > 0 and len(thermal) == len(points):
+        raise ParameterError(
+            f"--lyapunov-t {settings.lyapunov_t:g}: not used by the thermal points (--temperature > 0), whose classes "
+            "and exponents are undetermined; every point of this sweep is thermal: leave it out"
         )
     if scheme_given and not thermal:
         raise ParameterError("--thermal-scheme needs a point at --temperature > 0 (the deterministic model has no thermal stepper)")
