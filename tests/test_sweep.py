@@ -420,6 +420,24 @@ def test_cli_sweep_refuses_a_lyapunov_run_that_no_point_would_make(cli, tmp_path
     assert exponents[0.1] is None and exponents[0.0]["exponent"] < 0
 
 
+def test_cli_sweep_extends_a_store_with_points_that_ignore_its_stepper_options(cli, tmp_path):
+    """A store of --thermal-scheme midpoint-redraw takes its temperature-0 points (without the option its
+    settings differ; with it, 'needs a point at --temperature > 0' refused them), and a store of
+    --method rodas4 its thermal points; a new store still refuses the options its points ignore."""
+    runner = CliRunner()
+    base = [*FAST_ARGS, "--workers", "0", "--quiet"]
+    for first, then, flag in ((["--temperature", "0.1"], ["--alpha", "10"], ["--thermal-scheme", "midpoint-redraw"]),
+                              (["--alpha", "10"], ["--temperature", "0.1"], ["--method", "rodas4"])):  # fmt: skip
+        store = tmp_path / f"{flag[1]}.zarr"
+        assert runner.invoke(cli, ["sweep", *first, *flag, *base, "--store", str(store)]).exit_code == 0
+        added = runner.invoke(cli, ["sweep", *then, *flag, *base, "--store", str(store)])
+        assert added.exit_code == 0, added.output
+        assert len(sw.SweepStore.open(store).records()) == 2
+        new = tmp_path / f"new-{flag[1]}.zarr"
+        refused = runner.invoke(cli, ["sweep", *then, *flag, *base, "--store", str(new)])
+        assert refused.exit_code == 2 and flag[0] in refused.output and not new.exists(), refused.output
+
+
 def test_cli_refuses_bad_input_and_reports_failures(cli, tmp_path):
     runner = CliRunner()
     store = tmp_path / "sweep.zarr"

@@ -214,8 +214,8 @@ def sweep(
             f"--seeds {seeds} has no effect: no point is thermal (every --temperature is 0), and a deterministic point "
             "runs once; give --temperature > 0 or leave --seeds out"
         )
-    _refuse_unsupported(points, settings, method is not None, thermal_scheme is not None)
-    SweepStore.check(store, settings)  # nothing is written before every check has passed
+    extending = SweepStore.check(store, settings)  # nothing is written before every check has passed
+    _refuse_unsupported(points, settings, method is not None, thermal_scheme is not None, extending)
     if scheduler:
         executor = DaskExecutor(scheduler)
     else:
@@ -246,38 +246,42 @@ def sweep(
         fail(f"{report.failed} points failed; their diagnoses are in {store} (message, history)", EXIT_SOLVER)
 
 
-def _refuse_unsupported(points: list[dict[str, float]], settings, method_given: bool, scheme_given: bool) -> None:
+def _refuse_unsupported(
+    points: list[dict[str, float]], settings, method_given: bool, scheme_given: bool, extending: bool = False
+) -> None:
     """Refuse (ParameterError) the stepper options that a point's model would ignore or refuse:
     --method and --dense-output with thermal points (fixed steps), --thermal-scheme without one or
     a redrawing scheme with an active one, --discretisation spectral with a point that the spectral
-    model does not cover (:func:`shapeflow.model.spectral.check_supported`)."""
+    model does not cover (:func:`shapeflow.model.spectral.check_supported`). With ``extending`` (the
+    store exists with these settings) an option that these points would only ignore is the store's,
+    needed to open it: not refused (a midpoint-redraw store takes its temperature-0 points)."""
     from shapeflow.model import spectral
     from shapeflow.model.params import ACTIVITIES, ParameterError, Params
     from shapeflow.sweep.driver import split_seed
 
     thermal = [split_seed(p)[0] for p in points if float(p.get("temperature", 0.0)) > 0.0]
     given = [flag for flag, on in (("--method", method_given), ("--dense-output", settings.solver.dense_output)) if on]
-    if given and thermal:
+    if given and thermal and not extending:
         raise ParameterError(
             f"{', '.join(given)}: not used by the thermal points (--temperature > 0), which take fixed steps with the "
             "thermal stepper; leave them out, or sweep the deterministic points (--temperature 0) on their own"
         )
-    if settings.solver.dense_output and any(Params(**split_seed(p)[0]).has_fields for p in points):
+    if settings.solver.dense_output and not extending and any(Params(**split_seed(p)[0]).has_fields for p in points):
         raise ParameterError(
             "--dense-output: not used with --flow or --gravity, which end a step at every frame (the base frame's "
             "rotation vector is wrapped there); leave it out"
         )
-    if given and any(p.get("hydro") == "sbt" for p in points):
+    if given and not extending and any(p.get("hydro") == "sbt" for p in points):
         raise ParameterError(
             f"{', '.join(given)}: not used by --hydro sbt, which runs scipy's BDF with an analytic dense Jacobian "
             "(--rtol, --atol and --max-steps apply to it); leave them out"
         )
-    if settings.lyapunov_t > 0 and len(thermal) == len(points):
+    if settings.lyapunov_t > 0 and len(thermal) == len(points) and not extending:
         raise ParameterError(
             f"--lyapunov-t {settings.lyapunov_t:g}: not used by the thermal points (--temperature > 0), whose classes "
             "and exponents are undetermined; every point of this sweep is thermal: leave it out"
         )
-    if scheme_given and not thermal:
+    if scheme_given and not thermal and not extending:
         raise ParameterError("--thermal-scheme needs a point at --temperature > 0 (the deterministic model has no thermal stepper)")
     for values in thermal:
         active = {f"--{k}" if k in ACTIVITIES else f"--param {k}=": v for k, v in values.items() if k in (*ACTIVITIES, "p") and v != 0.0}
