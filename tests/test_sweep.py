@@ -438,6 +438,19 @@ def test_cli_sweep_extends_a_store_with_points_that_ignore_its_stepper_options(c
         assert refused.exit_code == 2 and flag[0] in refused.output and not new.exists(), refused.output
 
 
+def test_phase_diagram_of_a_plane_far_beyond_fig3g_draws_it_without_the_curves(cli, tmp_path):
+    """An (alpha, beta) store reaching alpha = 1e4: the stability curves, traced in a box holding the
+    sweep, found no exceptional point (a ValueError traceback, exit 1); the plane is drawn without
+    them, and the reason printed."""
+    runner = CliRunner()
+    store = tmp_path / "wide.zarr"
+    done = runner.invoke(cli, ["sweep", "--alpha", "0:1e4:2", *FAST_ARGS, "--store", str(store), "--workers", "0", "--quiet"])
+    assert done.exit_code in (0, 3), done.output  # the alpha = 1e4 point breaks the model: recorded failed
+    drawn = runner.invoke(cli, ["phase-diagram", str(store), "--out", str(tmp_path / "p.png")])
+    assert drawn.exit_code == 0 and "no stability curves: not traced" in drawn.output, drawn.output
+    assert (tmp_path / "p.png").stat().st_size > 0
+
+
 def test_cli_refuses_bad_input_and_reports_failures(cli, tmp_path):
     runner = CliRunner()
     store = tmp_path / "sweep.zarr"

@@ -357,7 +357,11 @@ def phase_diagram(
         fail(f"{store} holds no points yet")
     plane_axes(view, x, y)
     cells = None if quantity is None else plane_quantity(view, x, y, quantity)
-    curves = stability_curves(view) if boundaries and (x, y) == ("alpha", "beta") else None
+    why = f"{NO_CURVES}; this sweep's fixed parameters: {view.attrs['params_json']}"
+    try:
+        curves = stability_curves(view) if boundaries and (x, y) == ("alpha", "beta") else None
+    except ValueError as untraced:  # the continuation's steps scale with the box: a box far beyond Fig. 3g loses the curves
+        curves, why = None, f"not traced in a box this large ({untraced})"
     path = phase_diagram_figure(view, out, x, y, curves, quantity)
     counts = class_counts(view)
     if as_json:
@@ -372,7 +376,7 @@ def phase_diagram(
     missing = boundaries and curves is None
     typer.echo(
         f"figure: {path}"
-        + (f" (no stability curves: {NO_CURVES}; this sweep's fixed parameters: {view.attrs['params_json']})" if missing else "")
+        + (f" (no stability curves: {why})" if missing else "")
     )
 
 
