@@ -451,6 +451,24 @@ def test_phase_diagram_of_a_plane_far_beyond_fig3g_draws_it_without_the_curves(c
     assert (tmp_path / "p.png").stat().st_size > 0
 
 
+def test_cli_sweep_of_a_preset_runs_as_long_as_run_does(cli, tmp_path):
+    """sweep --preset column without --t-end ran 0.5 T, where run --preset column runs 6 T: the column,
+    still straight at 0.5 T, was stored as a slow transient (undetermined) instead of its buckled
+    fixed point; the sweep takes run's preset length (an explicit --t-end wins)."""
+    runner = CliRunner()
+    store = tmp_path / "column.zarr"
+    done = runner.invoke(cli, ["sweep", "--preset", "column", "--n", "10", "--n-out", "200", "--store", str(store),
+                               "--workers", "0", "--quiet"])  # fmt: skip
+    assert done.exit_code == 0, done.output
+    opened = sw.SweepStore.open(store)
+    assert opened.settings.t_end == 6.0
+    (record,) = opened.records().values()
+    assert record["classification"] == "fixed_point"
+    short = runner.invoke(cli, ["sweep", "--preset", "column", "--t-end", "0.5", "--n", "10", "--n-out", "200",
+                                "--store", str(tmp_path / "short.zarr"), "--workers", "0", "--quiet"])  # fmt: skip
+    assert short.exit_code == 0 and sw.SweepStore.open(tmp_path / "short.zarr").settings.t_end == 0.5
+
+
 def test_cli_refuses_bad_input_and_reports_failures(cli, tmp_path):
     runner = CliRunner()
     store = tmp_path / "sweep.zarr"

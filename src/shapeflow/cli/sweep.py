@@ -33,7 +33,7 @@ from shapeflow.cli.common import (
     refuse_bad_input,
     refuse_redraw_if_active,
 )
-from shapeflow.cli.defaults import FIELDS_METHOD, METHOD
+from shapeflow.cli.defaults import FIELDS_METHOD, METHOD, PRESET_T_END, T_END
 
 EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
 
@@ -143,7 +143,11 @@ def sweep(
         typer.Option(help="NAME=SPEC: another numeric parameter as an axis (a value or a:b:k), e.g. gR=1e-4:1e-3:3 or "
                      "drag_ratio=0.5; repeatable."),
     ] = None,
-    t_end: Annotated[float, typer.Option(help="Run length per point [T].")] = 0.5,
+    t_end: Annotated[
+        float | None,
+        typer.Option(help=f"Run length per point [T] [default: {T_END:g}; as run's with --preset: "
+                     + ", ".join(f"{name} {t:g}" for name, t in PRESET_T_END.items()) + "]."),
+    ] = None,
     n: Annotated[int, typer.Option(help="Grid intervals N.")] = 100,
     n_out: Annotated[int, typer.Option(help="Output intervals per run (the classifier's time resolution).")] = 2000,
     rtol: Annotated[float, typer.Option(help="Relative tolerance.")] = 1e-6,
@@ -190,6 +194,7 @@ def sweep(
     )
     from shapeflow.viz.phase_plots import class_counts
 
+    t_end = PRESET_T_END.get(preset or "", T_END) if t_end is None else t_end  # as run's
     given = {"alpha": alpha, "beta": beta, "delta": delta, "eps": eps, "temperature": temperature}
     sbt = (hydro or (PRESETS[preset].get("hydro") if preset in PRESETS else None)) == "sbt"
     specs = {name: spec for name, spec in given.items() if spec is not None} | _param_specs(param or [], sbt)
