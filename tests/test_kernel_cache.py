@@ -57,7 +57,7 @@ def test_a_changed_callee_reaches_its_cached_caller_only_through_ensure_fresh(tm
 
 def test_the_cache_is_cleared_when_a_kernel_file_changes_and_kept_otherwise(tmp_path):
     _package(tmp_path, 1)
-    (tmp_path / "plain.py").write_text("X = 1\n")
+    (tmp_path / "plain.py").write_text('"""Not compiled by numba."""\nX = 1\n')  # numba in its text, not imported
     cache = tmp_path / "__pycache__"
     cache.mkdir()
 
@@ -71,7 +71,7 @@ def test_the_cache_is_cleared_when_a_kernel_file_changes_and_kept_otherwise(tmp_
     assert (cache / STAMP).read_text() == kernel_stamp(tmp_path)
     files = cached()
     assert not ensure_fresh(tmp_path) and all(p.exists() for p in files)
-    _bump(tmp_path / "plain.py", "X = 2\n")  # no kernels there
+    _bump(tmp_path / "plain.py", '"""Not compiled by numba."""\nX = 2\n')  # no kernels there
     assert not ensure_fresh(tmp_path) and all(p.exists() for p in files)
     _bump(tmp_path / "callee.py", CALLEE.format(3))
     assert ensure_fresh(tmp_path) and not any(p.exists() for p in files)

@@ -290,3 +290,26 @@ def test_signal_stops_a_run_between_outputs_within_a_second_with_progress_in_log
     assert process.returncode == code and "interrupted" in stderr
     ds = sf.load(out)
     assert ds.attrs["status"] == "interrupted" and ds.sizes["t"] == 1
+
+
+def test_where_a_run_leaves_the_models_validity_does_not_depend_on_the_clock(monkeypatch):
+    """The validity check between outputs runs at every return of the compiled stepper, which
+    falls on step counts of the problem's (integrate.step_limit), not of the clock's: a run that
+    leaves the model's validity stops at the same step with the same diagnosis on a slow machine
+    (here a clock advancing 10 s a reading) as on a fast one (it depended on a wall-clock pacing,
+    so a failing sweep point's record differed between a loaded process and an idle one)."""
+    import itertools
+
+    from shapeflow.numerics.stepping import SolverFailure
+
+    def failure() -> tuple[str, int, int]:
+        with pytest.raises(SolverFailure) as stopped:
+            sf.simulate(sf.Params(alpha=1e4), 0.05, n_out=100, grid=sf.Grid(16))
+        ds = stopped.value.dataset
+        return ds.attrs["message"], int(ds.attrs["stat_n_steps"]), ds.sizes["t"]
+
+    fast = failure()
+    assert "between outputs" in fast[0] and "max_strain" in fast[0]
+    ticks = itertools.count()
+    monkeypatch.setattr(time, "perf_counter", lambda: 10.0 * next(ticks))
+    assert failure() == fast

@@ -13,20 +13,21 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 from pathlib import Path
 
 #: The stamp of the kernel files that the cache files were kept for, in the package's __pycache__.
 STAMP = "kernel-sources.stamp"
-#: What marks a file as holding kernels.
-MARK = b"numba"
+#: What marks a file as holding kernels: it imports numba (kernels, overloads, inlined functions).
+MARK = re.compile(rb"^\s*(from|import) numba\b", re.M)
 
 
 def kernel_stamp(root: Path) -> str:
     """A digest of the names, sizes and modification times of the files under ``root`` holding
-    kernels (their text mentions numba)."""
+    kernels (they import numba: :data:`MARK`)."""
     digest = hashlib.sha256()
     for path in sorted(root.rglob("*.py")):
-        if MARK in path.read_bytes():
+        if MARK.search(path.read_bytes()):
             stat = path.stat()
             digest.update(f"{path.relative_to(root)} {stat.st_size} {stat.st_mtime_ns}\n".encode())
     return digest.hexdigest()

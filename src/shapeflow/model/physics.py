@@ -17,9 +17,8 @@ kernels that call them (``register_jitable``), so that the compiled full model
 :mod:`shapeflow.solve.steady` evaluate the same expressions in the same order.
 
 A derivative ``dF`` stands for the discrete or exact d/du of F supplied by the caller. Numba's
-cache does not follow edits of this file into the kernels that inline it: after changing a
-formula here, clear the ``__pycache__`` folders of :mod:`shapeflow.model` and
-:mod:`shapeflow.numerics`.
+cache does not follow edits of this file into the kernels that inline it; importing shapeflow
+clears that cache when a file with kernels, this one included, changed (``shapeflow._kernel_cache``).
 """
 
 from __future__ import annotations

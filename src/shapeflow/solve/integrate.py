@@ -153,24 +153,19 @@ def _stats(state: StepperState, t: float, tableau: rodas.Tableau, reuse: rodas.R
     }
 
 
-#: Wall time [s] between the stepper's returns to Python (to poll should_stop and report progress).
+#: Wall time [s] between polls of should_stop and progress reports (at the stepper's returns).
 POLL_S = 0.2
+#: Unknowns x accepted steps per return of the compiled stepper to Python (at most 256 and at
+#: least 8 steps): the returns, and the validity checks made at each, fall on step counts that
+#: depend on the problem only, so that where a run leaves the model's validity between outputs
+#: does not depend on the machine's speed (a wall-clock pacing made a failing sweep point's record
+#: differ between a loaded process and an idle one). About 50 ms a return at N = 100.
+STEP_BUDGET = 150_000
 
 
-class _Pacer:
-    """Step limits for :func:`shapeflow.numerics.rodas.advance` calls that return every ~``POLL_S`` of wall
-    time (the limit adapts to the measured cost of a step; it does not change the result)."""
-
-    def __init__(self) -> None:
-        self.limit = 64
-
-    def call(self, advance: Callable[[int], tuple[int, float, float]], steps: Callable[[], int]) -> tuple[int, float, float]:
-        before, start = steps(), time.perf_counter()
-        out = advance(self.limit)
-        spent, done = time.perf_counter() - start, steps() - before
-        if done > 0:
-            self.limit = int(min(1_000_000, max(8, POLL_S * done / max(spent, 1e-9))))
-        return out
+def step_limit(n: int) -> int:
+    """Accepted steps per call of the compiled stepper for a state of n unknowns (:data:`STEP_BUDGET`)."""
+    return int(min(256, max(8, STEP_BUDGET // max(n, 1))))
 
 
 def _dense_loop(
@@ -195,7 +190,7 @@ def _dense_loop(
             prev[2 * r : 2 * r + 2] = state.step[2 * (k - 2 - r) : 2 * (k - 1 - r)]
         y[:], f[:], t = state.step[-2], state.step[-1], state.t_step[-1]
     snap = np.concatenate([[state.h, *state.ctrl, len(record)], state.stats]).astype(float)  # as of the last frame
-    i_out, pacer, last_poll, ends_k = np.array([state.i_out]), _Pacer(), time.perf_counter(), [0]
+    i_out, limit, last_poll, ends_k = np.array([state.i_out]), step_limit(y.size), time.perf_counter(), [0]
 
     def as_of_last_frame(status: str, message: str) -> Trajectory:
         rows = int(snap[rodas.SNAP_REC])
@@ -215,7 +210,7 @@ def _dense_loop(
         start = time.perf_counter()
         if record.full:
             record.grow()
-        status, t, state.h = pacer.call(step, lambda: int(state.stats[rodas.S_STEPS]))
+        status, t, state.h = step(limit)
         state.wall_s += time.perf_counter() - start
         made = int(i_out[0]) > state.i_out
         if made:
@@ -223,8 +218,9 @@ def _dense_loop(
         if status not in (rodas.OK, rodas.PAUSED, rodas.RECORD_FULL):
             shape_y, shape_f = layout.shape_part(y), layout.shape_part(f)
             raise SolverFailure(*_failure(partial, FAILED, _diagnosis(status, t, state.h, shape_y, shape_f, grid, layout.first)))
-        if status == rodas.PAUSED and time.perf_counter() - last_poll >= POLL_S:
+        if status == rodas.PAUSED:  # at step counts of the problem's, not the clock's
             _check_valid(y, f"t={t:.6g} (last step h={state.h:.3g}), between outputs", settings, layout, grid, as_of_last_frame)
+        if status == rodas.PAUSED and time.perf_counter() - last_poll >= POLL_S:
             tracker.on_pause(t)
         elif not made:
             continue
@@ -332,7 +328,7 @@ def integrate(
     if resume is None:
         record.append(t, *_record_entry(y, f, model.coef, grid, params))
     tracker.on_start(t)
-    no_tangent, pacer, lin = np.empty((0, y.size)), _Pacer(), _workspace(y, grid)
+    no_tangent, limit, lin = np.empty((0, y.size)), step_limit(y.size), _workspace(y, grid)
     last_poll = time.perf_counter()
 
     def partial(status: str, message: str, stepper: StepperState | None = None, rec: StepRecord | None = None) -> Trajectory:
@@ -362,10 +358,11 @@ def integrate(
         while status in (rodas.RECORD_FULL, rodas.PAUSED):
             if record.full:
                 record.grow()
-            status, t, state.h = pacer.call(step, lambda: int(state.stats[rodas.S_STEPS]))
+            status, t, state.h = step(limit)
+            if status == rodas.PAUSED:  # at step counts of the problem's, not the clock's
+                _check_valid(y, f"t={t:.6g} (last step h={state.h:.3g}), between outputs", settings, layout, grid, partial)
             if status == rodas.PAUSED and time.perf_counter() - last_poll >= POLL_S:
                 last_poll = time.perf_counter()
-                _check_valid(y, f"t={t:.6g} (last step h={state.h:.3g}), between outputs", settings, layout, grid, partial)
                 tracker.on_pause(t)
                 reason = tracker.should_stop()
                 if reason is not None:  # back to the last output, from where a resume continues (exactly: see integrate)
