@@ -252,7 +252,7 @@ def _lyapunov_blocks_fit(t_run: float) -> bool:
 
 
 def lyapunov_t_min() -> float:
-    """The shortest ``lyapunov_t`` [T], a whole number of renormalisation intervals, that :func:`_lyapunov_blocks_fit`."""
+    """The shortest ``lyapunov_t`` [T], a whole number of renormalisation intervals, that ``_lyapunov_blocks_fit``."""
     tau = _lyapunov_defaults()["tau"]
     return next(m * tau for m in itertools.count(1) if _lyapunov_blocks_fit(m * tau))
 
