@@ -176,7 +176,7 @@ def sweep(
     ratio per field, the persistence length (passive rod) or the distributions of speed, rotation
     rate and kappa_bar (active rod); its class is undetermined. Rerunning the same command
     computes only what the store lacks."""
-    from shapeflow.model.params import PRESETS, ParameterError, Params
+    from shapeflow.model.params import ParameterError, Params
     from shapeflow.numerics.stepping import SolverSettings
     from shapeflow.sweep.driver import (
         DaskExecutor,
@@ -195,16 +195,15 @@ def sweep(
     from shapeflow.viz.phase_plots import class_counts
 
     t_end = PRESET_T_END.get(preset or "", T_END) if t_end is None else t_end  # as run's
-    given = {"alpha": alpha, "beta": beta, "delta": delta, "eps": eps, "temperature": temperature}
-    sbt = (hydro or (PRESETS[preset].get("hydro") if preset in PRESETS else None)) == "sbt"
-    specs = {name: spec for name, spec in given.items() if spec is not None} | _param_specs(param or [], sbt)
-    counts = {name: spec_count(spec, name) for name, spec in specs.items()}
-    check_size({**counts, "seeds": max(seeds, 1)})  # before any value is built
-    axes = {name: parse_values(spec, name) for name, spec in specs.items()}
     choices = {"hydro": hydro, "radius_profile": radius_profile, "left": left, "right": right, "tip_load": tip_load,
                "flow": None if flow is None else parse_flow(flow), "gravity": None if gravity is None else parse_numbers("--gravity", gravity, 3)}  # fmt: skip
     choices = {name: value for name, value in choices.items() if value is not None}
     base = Params.preset(preset, **choices) if preset else Params(**choices)
+    given = {"alpha": alpha, "beta": beta, "delta": delta, "eps": eps, "temperature": temperature}
+    specs = {name: spec for name, spec in given.items() if spec is not None} | _param_specs(param or [], base.hydro == "sbt")
+    counts = {name: spec_count(spec, name) for name, spec in specs.items()}
+    check_size({**counts, "seeds": max(seeds, 1)})  # before any value is built
+    axes = {name: parse_values(spec, name) for name, spec in specs.items()}
     chosen = (FIELDS_METHOD if base.has_fields else None) if method is None else method  # as run's default
     solver = SolverSettings(rtol=rtol, atol=atol, max_steps=max_steps, dense_output=dense_output, **({} if chosen is None else {"method": chosen}))
     settings = SweepSettings(
